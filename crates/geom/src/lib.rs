@@ -1,0 +1,14 @@
+//! Geometry for clem: triangle meshes, their normals, vertex areas and adjacency, and a
+//! spatial grid that answers "every vertex within R of a point" in time proportional to the
+//! answer.
+//!
+//! Units: positions are in millimetres, areas in mm². No file IO lives here (see `clem-io`).
+
+mod error;
+mod grid_index;
+mod mesh;
+
+pub use error::GeomError;
+pub use glam::DVec3;
+pub use grid_index::SpatialGrid;
+pub use mesh::{Adjacency, TriMesh};

@@ -1,0 +1,306 @@
+//! Indexed triangle meshes.
+
+use crate::GeomError;
+use glam::DVec3;
+
+/// An indexed triangle mesh in millimetres.
+///
+/// Invariants (checked by [`TriMesh::new`]): every coordinate is finite, every triangle index
+/// names an existing vertex, and the vertex count fits in a `u32`. A mesh may have no faces
+/// (a point set); callers that need faces check [`TriMesh::require_faces`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TriMesh {
+    positions: Vec<DVec3>,
+    triangles: Vec<[u32; 3]>,
+}
+
+/// Vertex-to-vertex adjacency through mesh edges, in compressed rows: the neighbours of
+/// vertex `v` are `neighbours[offsets[v]..offsets[v + 1]]`, sorted and without repeats.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Adjacency {
+    offsets: Vec<usize>,
+    neighbours: Vec<u32>,
+}
+
+impl Adjacency {
+    /// The neighbours of vertex `v` (sorted ascending).
+    pub fn neighbours(&self, v: usize) -> &[u32] {
+        &self.neighbours[self.offsets[v]..self.offsets[v + 1]]
+    }
+
+    /// Number of vertices this adjacency covers.
+    pub fn len(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    /// True when it covers no vertices.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Every undirected edge once, as `(a, b)` with `a < b`, in ascending order.
+    pub fn edges(&self) -> impl Iterator<Item = (u32, u32)> + '_ {
+        (0..self.len()).flat_map(move |a| {
+            self.neighbours(a)
+                .iter()
+                .filter(move |&&b| (b as usize) > a)
+                .map(move |&b| (a as u32, b))
+        })
+    }
+}
+
+impl TriMesh {
+    /// Builds a mesh, checking that coordinates are finite and indices in range.
+    pub fn new(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Result<Self, GeomError> {
+        if u32::try_from(positions.len()).is_err() {
+            return Err(GeomError::TooManyVertices(positions.len()));
+        }
+        if let Some((vertex, p)) = positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+            return Err(GeomError::NonFinite {
+                vertex,
+                x: p.x,
+                y: p.y,
+                z: p.z,
+            });
+        }
+        for (triangle, t) in triangles.iter().enumerate() {
+            if let Some(&vertex) = t.iter().find(|&&v| v as usize >= positions.len()) {
+                return Err(GeomError::IndexOutOfRange {
+                    triangle,
+                    vertex,
+                    vertices: positions.len(),
+                });
+            }
+        }
+        Ok(Self {
+            positions,
+            triangles,
+        })
+    }
+
+    /// A flat rectangular patch in the z = 0 plane: `nx × ny` vertices at `spacing_mm`, vertex
+    /// `(i, j)` at `(i·h, j·h, 0)` with index `j·nx + i`, two triangles per cell, normals +z.
+    pub fn planar_grid(nx: usize, ny: usize, spacing_mm: f64) -> Result<Self, GeomError> {
+        if !(spacing_mm.is_finite() && spacing_mm > 0.0) {
+            return Err(GeomError::BadLength {
+                name: "grid spacing",
+                value: spacing_mm,
+            });
+        }
+        let n = nx.saturating_mul(ny);
+        if u32::try_from(n).is_err() {
+            return Err(GeomError::TooManyVertices(n));
+        }
+        let mut positions = Vec::with_capacity(n);
+        for j in 0..ny {
+            for i in 0..nx {
+                positions.push(DVec3::new(i as f64 * spacing_mm, j as f64 * spacing_mm, 0.0));
+            }
+        }
+        let mut triangles = Vec::with_capacity(2 * nx.saturating_sub(1) * ny.saturating_sub(1));
+        for j in 0..ny.saturating_sub(1) {
+            for i in 0..nx.saturating_sub(1) {
+                // Fits in u32: n was checked above.
+                let v = (j * nx + i) as u32;
+                let nxu = nx as u32;
+                triangles.push([v, v + 1, v + nxu + 1]);
+                triangles.push([v, v + nxu + 1, v + nxu]);
+            }
+        }
+        Self::new(positions, triangles)
+    }
+
+    /// Vertex positions, mm.
+    pub fn positions(&self) -> &[DVec3] {
+        &self.positions
+    }
+
+    /// Triangles as vertex index triples, counter-clockwise seen from outside.
+    pub fn triangles(&self) -> &[[u32; 3]] {
+        &self.triangles
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        self.positions.len()
+    }
+
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// Takes the mesh apart into positions and triangles.
+    pub fn into_parts(self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
+        (self.positions, self.triangles)
+    }
+
+    /// The same faces with new vertex positions (same count), e.g. a deformed shape.
+    pub fn with_positions(&self, positions: Vec<DVec3>) -> Result<Self, GeomError> {
+        if positions.len() != self.positions.len() {
+            return Err(GeomError::VertexCountMismatch {
+                expected: self.positions.len(),
+                got: positions.len(),
+            });
+        }
+        Self::new(positions, self.triangles.clone())
+    }
+
+    /// Errors with [`GeomError::NoFaces`] when the mesh has no triangles.
+    pub fn require_faces(&self) -> Result<(), GeomError> {
+        if self.triangles.is_empty() {
+            Err(GeomError::NoFaces)
+        } else {
+            Ok(())
+        }
+    }
+
+    fn corners(&self, t: &[u32; 3]) -> [DVec3; 3] {
+        t.map(|v| self.positions[v as usize])
+    }
+
+    /// Twice-area normal of each triangle (cross product of two edges), mm².
+    fn triangle_cross(&self, t: &[u32; 3]) -> DVec3 {
+        let [a, b, c] = self.corners(t);
+        (b - a).cross(c - a)
+    }
+
+    /// Total surface area, mm².
+    pub fn area_mm2(&self) -> f64 {
+        self.triangles
+            .iter()
+            .map(|t| 0.5 * self.triangle_cross(t).length())
+            .sum()
+    }
+
+    /// Area-weighted unit vertex normals (zero for a vertex on no triangle or on degenerate
+    /// triangles only). Their side follows the winding: counter-clockwise faces point out.
+    pub fn vertex_normals(&self) -> Vec<DVec3> {
+        let mut normals = vec![DVec3::ZERO; self.positions.len()];
+        for t in &self.triangles {
+            let n = self.triangle_cross(t);
+            for &v in t {
+                normals[v as usize] += n;
+            }
+        }
+        for n in &mut normals {
+            *n = n.normalize_or_zero();
+        }
+        normals
+    }
+
+    /// Barycentric vertex areas: one third of the area of every adjacent triangle, mm².
+    /// They sum to the mesh area.
+    pub fn vertex_areas_mm2(&self) -> Vec<f64> {
+        let mut areas = vec![0.0; self.positions.len()];
+        for t in &self.triangles {
+            let third = self.triangle_cross(t).length() / 6.0;
+            for &v in t {
+                areas[v as usize] += third;
+            }
+        }
+        areas
+    }
+
+    /// Vertex adjacency through triangle edges.
+    pub fn adjacency(&self) -> Adjacency {
+        let n = self.positions.len();
+        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(self.triangles.len() * 6);
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                if a != b {
+                    pairs.push((a, b));
+                    pairs.push((b, a));
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut offsets = vec![0usize; n + 1];
+        for &(a, _) in &pairs {
+            offsets[a as usize + 1] += 1;
+        }
+        for v in 0..n {
+            offsets[v + 1] += offsets[v];
+        }
+        Adjacency {
+            offsets,
+            neighbours: pairs.into_iter().map(|(_, b)| b).collect(),
+        }
+    }
+
+    /// Axis-aligned bounding box `(min, max)`, or `None` for a mesh without vertices.
+    pub fn bounds(&self) -> Option<(DVec3, DVec3)> {
+        let first = *self.positions.first()?;
+        Some(
+            self.positions
+                .iter()
+                .fold((first, first), |(lo, hi), &p| (lo.min(p), hi.max(p))),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tetrahedron() -> TriMesh {
+        let p = vec![
+            DVec3::new(0.0, 0.0, 0.0),
+            DVec3::new(1.0, 0.0, 0.0),
+            DVec3::new(0.0, 1.0, 0.0),
+            DVec3::new(0.0, 0.0, 1.0),
+        ];
+        // Counter-clockwise seen from outside.
+        let t = vec![[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+        TriMesh::new(p, t).unwrap()
+    }
+
+    #[test]
+    fn refuses_bad_indices_and_non_finite() {
+        let p = vec![DVec3::ZERO, DVec3::X, DVec3::Y];
+        assert!(matches!(
+            TriMesh::new(p.clone(), vec![[0, 1, 3]]),
+            Err(GeomError::IndexOutOfRange { vertex: 3, .. })
+        ));
+        let mut q = p;
+        q[1].y = f64::NAN;
+        assert!(matches!(
+            TriMesh::new(q, vec![[0, 1, 2]]),
+            Err(GeomError::NonFinite { vertex: 1, .. })
+        ));
+    }
+
+    #[test]
+    fn tetrahedron_area_normals_and_adjacency() {
+        let m = tetrahedron();
+        // Three right triangles of area 1/2 and one equilateral of side sqrt(2).
+        let expected = 1.5 + 3f64.sqrt() / 2.0;
+        assert!((m.area_mm2() - expected).abs() < 1e-14);
+        let areas: f64 = m.vertex_areas_mm2().iter().sum();
+        assert!((areas - expected).abs() < 1e-14);
+        let n = m.vertex_normals();
+        // The origin's normal points into the negative octant, away from the solid.
+        let o = -DVec3::ONE.normalize();
+        assert!((n[0] - o).length() < 1e-14);
+        let adj = m.adjacency();
+        for v in 0..4 {
+            assert_eq!(adj.neighbours(v).len(), 3);
+        }
+        assert_eq!(adj.edges().count(), 6);
+    }
+
+    #[test]
+    fn planar_grid_layout() {
+        let m = TriMesh::planar_grid(4, 3, 0.5).unwrap();
+        assert_eq!(m.vertex_count(), 12);
+        assert_eq!(m.triangle_count(), 12);
+        assert_eq!(m.positions()[4 + 2], DVec3::new(1.0, 0.5, 0.0));
+        assert!((m.area_mm2() - 1.5 * 1.0).abs() < 1e-14);
+        assert!(m.vertex_normals().iter().all(|n| (*n - DVec3::Z).length() < 1e-14));
+        // Interior vertex: 6 neighbours in this triangulation.
+        assert_eq!(m.adjacency().neighbours(5).len(), 6);
+        assert!(TriMesh::planar_grid(2, 2, f64::NAN).is_err());
+    }
+}

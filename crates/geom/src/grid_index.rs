@@ -148,11 +148,17 @@ mod tests {
         let mut points = Vec::new();
         let mut s = 12345u64;
         let mut next = || {
-            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             (s >> 11) as f64 / (1u64 << 53) as f64
         };
         for _ in 0..5000 {
-            points.push(DVec3::new(next() * 100.0 - 50.0, next() * 80.0, next() * 10.0));
+            points.push(DVec3::new(
+                next() * 100.0 - 50.0,
+                next() * 80.0,
+                next() * 10.0,
+            ));
         }
         let grid = SpatialGrid::new(&points, 7.0).unwrap();
         for k in 0..50 {
@@ -187,6 +193,9 @@ mod tests {
         g.within(DVec3::ZERO, f64::NAN, &mut out);
         g.within(DVec3::splat(f64::INFINITY), 1.0, &mut out);
         assert!(out.is_empty());
-        assert_eq!(SpatialGrid::new(&[], 1.0).unwrap().nearest(DVec3::ZERO), None);
+        assert_eq!(
+            SpatialGrid::new(&[], 1.0).unwrap().nearest(DVec3::ZERO),
+            None
+        );
     }
 }

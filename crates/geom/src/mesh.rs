@@ -94,7 +94,11 @@ impl TriMesh {
         let mut positions = Vec::with_capacity(n);
         for j in 0..ny {
             for i in 0..nx {
-                positions.push(DVec3::new(i as f64 * spacing_mm, j as f64 * spacing_mm, 0.0));
+                positions.push(DVec3::new(
+                    i as f64 * spacing_mm,
+                    j as f64 * spacing_mm,
+                    0.0,
+                ));
             }
         }
         let mut triangles = Vec::with_capacity(2 * nx.saturating_sub(1) * ny.saturating_sub(1));
@@ -298,7 +302,11 @@ mod tests {
         assert_eq!(m.triangle_count(), 12);
         assert_eq!(m.positions()[4 + 2], DVec3::new(1.0, 0.5, 0.0));
         assert!((m.area_mm2() - 1.5 * 1.0).abs() < 1e-14);
-        assert!(m.vertex_normals().iter().all(|n| (*n - DVec3::Z).length() < 1e-14));
+        assert!(
+            m.vertex_normals()
+                .iter()
+                .all(|n| (*n - DVec3::Z).length() < 1e-14)
+        );
         // Interior vertex: 6 neighbours in this triangulation.
         assert_eq!(m.adjacency().neighbours(5).len(), 6);
         assert!(TriMesh::planar_grid(2, 2, f64::NAN).is_err());

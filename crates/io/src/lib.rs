@@ -1,1 +1,17 @@
-//! placeholder
+//! File formats for clem.
+//!
+//! Meshes: [`read_mesh`] and [`write_mesh`] for OBJ, PLY (ASCII and binary) and STL (ASCII and
+//! binary), and [`read_points`] for point sets such as surface scans (PLY, OBJ, STL, XYZ).
+//! Coordinates are millimetres, stored and read without scaling.
+//!
+//! Every failure is an [`IoError`] whose message is one line naming the file and the problem;
+//! malformed, truncated or hostile files are refused, never panicked on, and header counts are
+//! checked against the file size before anything is allocated for them. Writes go to a
+//! temporary file that is renamed into place, so a failed write leaves no partial file.
+
+mod error;
+mod file;
+mod mesh;
+
+pub use error::IoError;
+pub use mesh::{MeshFormat, read_mesh, read_points, write_mesh};

@@ -1,0 +1,163 @@
+//! The one error type of `clem-io`.
+
+use clem_geom::GeomError;
+use std::path::{Path, PathBuf};
+use thiserror::Error;
+
+/// Why a file could not be read or written.
+///
+/// Every message is one line that names the file and says what is wrong with it, so it can be
+/// shown to a user as it is.
+#[derive(Debug, Error)]
+pub enum IoError {
+    /// The file could not be opened or read (missing, a folder, no permission, a read error).
+    /// `source` carries the operating system's reason.
+    #[error("cannot read {}: {source}", .path.display())]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The file name's extension names no format this crate reads or writes.
+    #[error("{}: unknown file extension; expected {expected}", .path.display())]
+    UnknownExtension {
+        /// The file.
+        path: PathBuf,
+        /// The extensions that would have been understood, e.g. `".obj, .ply or .stl"`.
+        expected: &'static str,
+    },
+    /// The file's contents do not follow its format: a bad header, a malformed line, a
+    /// truncated file, or a header that declares more data than the file holds.
+    #[error("{} is not a valid {format} file: {reason}", .path.display())]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The format it was read as, e.g. `"PLY"`.
+        format: &'static str,
+        /// What is wrong, on one line (the parser's own reason where there is one).
+        reason: String,
+    },
+    /// The file parsed, but the mesh it holds is not usable: no faces, a non-finite
+    /// coordinate, a face naming a vertex that does not exist, or too many vertices.
+    #[error("{}: {source}", .path.display())]
+    InvalidMesh {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with the mesh.
+        source: GeomError,
+    },
+    /// A point file holds no points.
+    #[error("{} has no points", .path.display())]
+    NoPoints {
+        /// The file.
+        path: PathBuf,
+    },
+    /// The file could not be written. Nothing was left at `path`: output goes to a temporary
+    /// file beside it that is renamed into place only when complete.
+    #[error("cannot write {}: {source}", .path.display())]
+    Write {
+        /// The file.
+        path: PathBuf,
+        /// The operating system's reason.
+        source: std::io::Error,
+    },
+    /// The mesh cannot be stored in the requested format (for example an STL file with no
+    /// triangles, which could hold none of the vertices). Nothing was written.
+    #[error("cannot write {} as {format}: {reason}", .path.display())]
+    Unrepresentable {
+        /// The file.
+        path: PathBuf,
+        /// The format asked for, e.g. `"STL"`.
+        format: &'static str,
+        /// Why the mesh does not fit the format.
+        reason: String,
+    },
+}
+
+impl IoError {
+    /// The file the error is about.
+    pub fn path(&self) -> &Path {
+        match self {
+            Self::Read { path, .. }
+            | Self::UnknownExtension { path, .. }
+            | Self::Parse { path, .. }
+            | Self::InvalidMesh { path, .. }
+            | Self::NoPoints { path }
+            | Self::Write { path, .. }
+            | Self::Unrepresentable { path, .. } => path,
+        }
+    }
+
+    pub(crate) fn read(path: &Path, source: std::io::Error) -> Self {
+        Self::Read {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn write(path: &Path, source: std::io::Error) -> Self {
+        Self::Write {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    pub(crate) fn invalid_mesh(path: &Path, source: GeomError) -> Self {
+        Self::InvalidMesh {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// A parse error whose reason is squeezed onto one line of bounded length.
+    pub(crate) fn parse(path: &Path, format: &'static str, reason: impl AsRef<str>) -> Self {
+        Self::Parse {
+            path: path.to_path_buf(),
+            format,
+            reason: one_line(reason.as_ref()),
+        }
+    }
+}
+
+/// Longest reason kept in a message; parsers sometimes quote a whole (binary) line.
+const MAX_REASON_CHARS: usize = 300;
+
+/// Collapses runs of whitespace (newlines, tabs) to single spaces and cuts the text short.
+fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len().min(MAX_REASON_CHARS + 3));
+    for (i, word) in text.split_whitespace().enumerate() {
+        if i > 0 {
+            out.push(' ');
+        }
+        out.push_str(word);
+        if out.chars().count() > MAX_REASON_CHARS {
+            out = out.chars().take(MAX_REASON_CHARS).collect();
+            out.push_str("...");
+            break;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parse_reasons_are_one_bounded_line() {
+        let long = format!("Line 3: bad\n\tString: '{}'\n", "x ".repeat(1000));
+        let e = IoError::parse(Path::new("/tmp/a.ply"), "PLY", long);
+        let msg = e.to_string();
+        assert!(!msg.contains('\n') && !msg.contains('\t'), "{msg}");
+        assert!(msg.starts_with("/tmp/a.ply is not a valid PLY file: Line 3: bad String:"));
+        assert!(msg.len() < 400, "{}", msg.len());
+        assert_eq!(e.path(), Path::new("/tmp/a.ply"));
+    }
+
+    #[test]
+    fn mesh_errors_name_the_file() {
+        let e = IoError::invalid_mesh(Path::new("m.obj"), GeomError::NoFaces);
+        assert_eq!(e.to_string(), "m.obj: the mesh has no faces");
+    }
+}

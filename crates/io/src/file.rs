@@ -1,0 +1,123 @@
+//! Opening files for reading and replacing files atomically.
+
+use crate::IoError;
+use std::fs::{self, File, OpenOptions};
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// Opens `path` for reading and returns it with its size in bytes. Refuses folders and other
+/// non-regular files (a FIFO or `/dev/zero` could otherwise be read forever).
+pub(crate) fn open_regular(path: &Path) -> Result<(File, u64), IoError> {
+    let file = File::open(path).map_err(|e| IoError::read(path, e))?;
+    let meta = file.metadata().map_err(|e| IoError::read(path, e))?;
+    if meta.is_dir() {
+        return Err(IoError::read(
+            path,
+            io::Error::other("it is a folder, not a file"),
+        ));
+    }
+    if !meta.is_file() {
+        return Err(IoError::read(path, io::Error::other("not a regular file")));
+    }
+    Ok((file, meta.len()))
+}
+
+/// Distinguishes temporary files of concurrent writes from one process.
+static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
+
+/// Writes `path` through `fill`: the bytes go to a new temporary file in the same folder, which
+/// is flushed, synced and renamed over `path` only when `fill` succeeded. On any failure the
+/// temporary file is removed and `path` is left as it was.
+pub(crate) fn write_atomically(
+    path: &Path,
+    fill: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>,
+) -> Result<(), IoError> {
+    let Some(name) = path.file_name() else {
+        return Err(IoError::write(
+            path,
+            io::Error::other("the path names no file"),
+        ));
+    };
+    let folder = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let n = TEMP_COUNTER.fetch_add(1, Ordering::Relaxed);
+    let mut temp_name = std::ffi::OsString::from(".");
+    temp_name.push(name);
+    temp_name.push(format!(".{}.{n}.tmp", std::process::id()));
+    let temp = folder.join(temp_name);
+
+    let file = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&temp)
+        .map_err(|e| IoError::write(path, e))?;
+    let result = (|| {
+        let mut out = BufWriter::new(file);
+        fill(&mut out)?;
+        out.flush()?;
+        let file = out.into_inner().map_err(|e| e.into_error())?;
+        file.sync_all()?;
+        drop(file);
+        fs::rename(&temp, path)
+    })();
+    if let Err(e) = result {
+        // Best effort: the temporary file is ours and incomplete.
+        let _ = fs::remove_file(&temp);
+        return Err(IoError::write(path, e));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn failed_write_leaves_nothing_behind() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.txt");
+        fs::write(&target, b"old").unwrap();
+        let err = write_atomically(&target, |w| {
+            w.write_all(b"partial")?;
+            Err(io::Error::other("disk on fire"))
+        })
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.contains("out.txt") && msg.contains("disk on fire"),
+            "{msg}"
+        );
+        assert_eq!(fs::read(&target).unwrap(), b"old");
+        let names: Vec<_> = fs::read_dir(dir.path()).unwrap().collect();
+        assert_eq!(names.len(), 1, "temporary file left behind: {names:?}");
+    }
+
+    #[test]
+    fn successful_write_replaces_the_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("out.txt");
+        fs::write(&target, b"old").unwrap();
+        write_atomically(&target, |w| w.write_all(b"new")).unwrap();
+        assert_eq!(fs::read(&target).unwrap(), b"new");
+        assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn missing_folder_and_folders_are_refused() {
+        let dir = tempfile::tempdir().unwrap();
+        let target = dir.path().join("no/such/folder/out.txt");
+        let msg = write_atomically(&target, |w| w.write_all(b"x"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.starts_with("cannot write ") && msg.contains("out.txt"),
+            "{msg}"
+        );
+
+        let msg = open_regular(dir.path()).unwrap_err().to_string();
+        assert!(msg.contains("folder"), "{msg}");
+    }
+}

@@ -1,1 +1,102 @@
-fn main() {}
+//! `clem`: the command-line face of the clem toolkit. Thin: it parses arguments with clap and
+//! calls the library crates. Errors are one line on stderr and a non-zero exit.
+
+mod bench;
+mod deform_cmd;
+mod lem_cmd;
+mod model_args;
+mod parse;
+mod profile_cmd;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Real-time skin deformation (C-LEM) for haptic medical simulators.
+#[derive(Debug, Parser)]
+#[command(name = "clem", version, about, long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Tabulate a deformation profile w(r) as CSV `r_mm,weight`.
+    Profile(profile_cmd::ProfileArgs),
+    /// Solve the discrete Long Element Method on a grid or a mesh for one pressed element.
+    Lem(lem_cmd::LemArgs),
+    /// Deform a mesh by eq. 17 for one contact and write it (same vertex order and faces).
+    Deform(deform_cmd::DeformArgs),
+    /// Measure the headline speed figures, each beside its baseline.
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return clap_error(e),
+    };
+    let result = match cli.command {
+        None => {
+            print_overview();
+            Ok(())
+        }
+        Some(Command::Profile(a)) => profile_cmd::run(&a),
+        Some(Command::Lem(a)) => lem_cmd::run(&a),
+        Some(Command::Deform(a)) => deform_cmd::run(&a),
+        Some(Command::Bench(a)) => bench::run(&a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("clem: error: {}", one_line(&format!("{e:#}")));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+/// Help and version go to stdout as clap renders them; usage errors become one line.
+fn clap_error(e: clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    match e.kind() {
+        ErrorKind::DisplayHelp
+        | ErrorKind::DisplayVersion
+        | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            print!("{}", e.render());
+            ExitCode::SUCCESS
+        }
+        _ => {
+            let text = e.render().to_string();
+            let message = text
+                .split("\n\nUsage:")
+                .next()
+                .unwrap_or_default()
+                .split("\n\nFor more information")
+                .next()
+                .unwrap_or_default()
+                .trim_start_matches("error: ");
+            eprintln!("clem: error: {} (see clem --help)", one_line(message));
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Collapses line breaks and runs of spaces so an error is exactly one line.
+fn one_line(text: &str) -> String {
+    text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+fn print_overview() {
+    println!(
+        "clem {}: real-time skin deformation (C-LEM) for haptic medical simulators.
+
+The trainer window is not built yet; these commands are available now:
+  clem profile   tabulate the C-LEM or continuum deformation profile w(r)
+  clem lem       solve the discrete Long Element Method on a grid or a mesh
+  clem deform    deform a mesh (OBJ, PLY, STL) around a contact by eq. 17
+  clem bench     measure the deformer and the LEM solver against their baselines
+
+Run `clem <command> --help` for the options of each.",
+        env!("CARGO_PKG_VERSION")
+    );
+}

@@ -2,19 +2,25 @@
 
 use crate::GeomError;
 use glam::DVec3;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
+use std::ops::Range;
 
-/// Buckets points into cubic cells of side `cell_mm`, stored as one sorted index array with
-/// a range per occupied cell.
+/// Buckets points into cubic cells of side `cell_mm`, stored as one array sorted by cell (the
+/// indices and a copy of the points, so a cell is scanned contiguously) with a range per
+/// occupied cell.
 ///
-/// A query for all points within `r` of `c` visits the `(2⌈r/cell⌉+1)³` cells around `c` and
-/// tests only the points in them, so with `cell ≈ r` its cost is proportional to the number of
-/// points near `c` and independent of how many points the set holds elsewhere.
+/// A query for all points within `r` of `c` looks up the cells of the `(2⌈r/cell⌉+1)³` block
+/// around `c` that the sphere reaches and tests only the points in them, so with `cell` a
+/// fraction of `r` its cost is proportional to the number of points near `c` and independent
+/// of how many points the set holds elsewhere.
 #[derive(Debug, Clone)]
 pub struct SpatialGrid {
     cell_mm: f64,
-    cells: HashMap<[i32; 3], (u32, u32)>,
+    cells: FxHashMap<[i32; 3], (u32, u32)>,
+    /// Point indices sorted by cell.
     order: Vec<u32>,
+    /// `points[order[k]]`, in the same order.
+    sorted: Vec<DVec3>,
     points: Vec<DVec3>,
 }
 
@@ -45,7 +51,7 @@ impl SpatialGrid {
             .map(|(i, &p)| (cell_of(p, cell_mm), i as u32))
             .collect();
         keyed.sort_unstable();
-        let mut cells = HashMap::new();
+        let mut cells = FxHashMap::default();
         let mut start = 0usize;
         while start < keyed.len() {
             let key = keyed[start].0;
@@ -53,10 +59,12 @@ impl SpatialGrid {
             cells.insert(key, (start as u32, end as u32));
             start = end;
         }
+        let order: Vec<u32> = keyed.into_iter().map(|(_, i)| i).collect();
         Ok(Self {
             cell_mm,
             cells,
-            order: keyed.into_iter().map(|(_, i)| i).collect(),
+            sorted: order.iter().map(|&i| points[i as usize]).collect(),
+            order,
             points: points.to_vec(),
         })
     }
@@ -71,37 +79,100 @@ impl SpatialGrid {
         &self.points
     }
 
-    /// Appends to `out` the index of every point `p` with `|p − center| ≤ radius_mm`
-    /// (in no particular order). A non-finite or negative radius finds nothing.
+    /// Appends to `out` the index of every point `p` with [`SpatialGrid::reaches`]`(center,
+    /// radius_mm, p)` (in no particular order). A non-finite or negative radius finds nothing.
     pub fn within(&self, center: DVec3, radius_mm: f64, out: &mut Vec<u32>) {
+        self.visit_cells(center, radius_mm, |range, all_inside| {
+            if all_inside {
+                out.extend_from_slice(&self.order[range]);
+            } else {
+                for (&p, &i) in self.sorted[range.clone()].iter().zip(&self.order[range]) {
+                    if Self::reaches(center, radius_mm, p) {
+                        out.push(i);
+                    }
+                }
+            }
+        });
+    }
+
+    /// As [`SpatialGrid::within`], appending each point found to `points` beside its index in
+    /// `ids` (read from a copy of the points kept in cell order, so mostly contiguous copies).
+    pub fn within_points(
+        &self,
+        center: DVec3,
+        radius_mm: f64,
+        ids: &mut Vec<u32>,
+        points: &mut Vec<DVec3>,
+    ) {
+        self.visit_cells(center, radius_mm, |range, all_inside| {
+            if all_inside {
+                ids.extend_from_slice(&self.order[range.clone()]);
+                points.extend_from_slice(&self.sorted[range]);
+            } else {
+                for (&p, &i) in self.sorted[range.clone()].iter().zip(&self.order[range]) {
+                    if Self::reaches(center, radius_mm, p) {
+                        ids.push(i);
+                        points.push(p);
+                    }
+                }
+            }
+        });
+    }
+
+    /// Whether a query at `center` with `radius_mm` finds a point at `p`: the one predicate
+    /// every query uses, `|p − center|² ≤ radius²`, for callers that must agree with it exactly.
+    #[inline]
+    pub fn reaches(center: DVec3, radius_mm: f64, p: DVec3) -> bool {
+        p.distance_squared(center) <= radius_mm * radius_mm
+    }
+
+    /// Calls `f(range, all_inside)` with the range (into the cell-ordered arrays) of every
+    /// occupied cell a query at `center` with `radius_mm` may find points in; `all_inside` says
+    /// that every point of the cell satisfies [`SpatialGrid::reaches`], so it needs no test.
+    fn visit_cells(&self, center: DVec3, radius_mm: f64, mut f: impl FnMut(Range<usize>, bool)) {
         if !(radius_mm >= 0.0 && radius_mm.is_finite() && center.is_finite()) {
             return;
         }
         let reach = (radius_mm / self.cell_mm).ceil() as i32;
         let [cx, cy, cz] = cell_of(center, self.cell_mm);
-        let r2 = radius_mm * radius_mm;
         let side = 2.0 * f64::from(reach) + 1.0;
         if side * side * side > self.cells.len() as f64 {
-            // A query wider than the occupied set: walking the occupied cells is cheaper
-            // than walking empty space (and bounded for any radius).
-            out.extend(
-                (0..self.points.len() as u32)
-                    .filter(|&i| self.points[i as usize].distance_squared(center) <= r2),
-            );
+            // A query wider than the occupied set: scanning everything is cheaper than
+            // walking empty space (and bounded for any radius).
+            f(0..self.sorted.len(), false);
             return;
         }
+        // Cells are skipped only when clearly out of reach, and taken whole only when clearly
+        // inside; the margins absorb the rounding of cell bounds and distances.
+        let r2 = radius_mm * radius_mm;
+        let (skip2, whole2) = (r2 * (1.0 + 1e-9), r2 * (1.0 - 1e-9));
+        let h = self.cell_mm;
+        // Squared distances from the centre to the nearest and farthest points of the slab
+        // of cells [k·h, (k+1)·h) along one axis.
+        let slab = |c: f64, k: i32| {
+            let (lo, hi) = (f64::from(k) * h, f64::from(k + 1) * h);
+            let near = (lo - c).max(c - hi).max(0.0);
+            let far = (c - lo).abs().max((hi - c).abs());
+            (near * near, far * far)
+        };
         for x in cx.saturating_sub(reach)..=cx.saturating_add(reach) {
+            let (nx, fx) = slab(center.x, x);
+            if nx > skip2 {
+                continue;
+            }
             for y in cy.saturating_sub(reach)..=cy.saturating_add(reach) {
+                let (ny, fy) = slab(center.y, y);
+                if nx + ny > skip2 {
+                    continue;
+                }
                 for z in cz.saturating_sub(reach)..=cz.saturating_add(reach) {
-                    let Some(&(a, b)) = self.cells.get(&[x, y, z]) else {
+                    let (nz, fz) = slab(center.z, z);
+                    if nx + ny + nz > skip2 {
                         continue;
-                    };
-                    out.extend(
-                        self.order[a as usize..b as usize]
-                            .iter()
-                            .copied()
-                            .filter(|&i| self.points[i as usize].distance_squared(center) <= r2),
-                    );
+                    }
+                    if let Some(&(a, b)) = self.cells.get(&[x, y, z]) {
+                        f(a as usize..b as usize, fx + fy + fz <= whole2);
+                    }
                 }
             }
         }
@@ -171,6 +242,13 @@ mod tests {
                     .filter(|&i| points[i as usize].distance_squared(c) <= r * r)
                     .collect();
                 assert_eq!(got, want);
+                let (mut ids, mut pts) = (Vec::new(), Vec::new());
+                grid.within_points(c, r, &mut ids, &mut pts);
+                for (&i, &p) in ids.iter().zip(&pts) {
+                    assert_eq!(points[i as usize], p);
+                }
+                ids.sort_unstable();
+                assert_eq!(ids, want);
             }
             let q = c + DVec3::new(0.3, -0.2, 0.1);
             let best = (0..points.len() as u32)

@@ -3,6 +3,9 @@
 use crate::profile::Profile;
 use clem_geom::{DVec3, GeomError, SpatialGrid};
 
+/// Spatial grid cells per profile radius.
+const CELLS_PER_RADIUS: f64 = 3.0;
+
 /// One contact between a tool and the surface.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
@@ -19,24 +22,47 @@ impl Contact {
     }
 }
 
-/// Eq. 17 for one vertex and several contacts: `x' = x + Σ_c w(|x − x0_c|) (x_tool_c − x0_c)`,
-/// the sum taken in the order of `contacts`, each term only where `|x − x0_c| ≤ R`.
+/// Vertices evaluated together by [`deform_slice`]: enough for the loops over them to
+/// vectorise, few enough for the scratch arrays to live on the stack.
+const CHUNK: usize = 128;
+
+/// Eq. 17 for several contacts: `x' = x + Σ_c w(|x − x0_c|) (x_tool_c − x0_c)`, the sum
+/// taken in the order of `contacts`, with `w = 0` beyond R, for the positions `rest`, written to
+/// `out` (same length).
 ///
 /// Superposition is what the LEM itself does without incompressibility (its equations are
-/// linear), so a needle and a palpating finger pressing at once simply add their dents. The
-/// indexed [`Deformer`] and [`deform_brute_force`] both evaluate exactly this expression, so
-/// they agree to the last bit.
-#[inline]
-pub fn deformed_position<P: Profile>(rest: DVec3, profile: &P, contacts: &[Contact]) -> DVec3 {
-    let radius = profile.radius_mm();
-    let mut offset = DVec3::ZERO;
-    for c in contacts {
-        let r = rest.distance(c.rest_point_mm);
-        if r <= radius {
-            offset += profile.weight(r) * c.displacement_mm();
+/// linear), so a needle and a palpating finger pressing at once simply add their dents.
+///
+/// The indexed [`Deformer`] and [`deformed_position`] evaluate eq. 17 through here, chunk by
+/// chunk (distances, then weights, then offsets, so that each loop vectorises).
+fn deform_slice<P: Profile>(rest: &[DVec3], profile: &P, contacts: &[Contact], out: &mut [DVec3]) {
+    let mut r = [0.0; CHUNK];
+    let mut w = [0.0; CHUNK];
+    let mut offset = [DVec3::ZERO; CHUNK];
+    for (xs, os) in rest.chunks(CHUNK).zip(out.chunks_mut(CHUNK)) {
+        let n = xs.len();
+        offset[..n].fill(DVec3::ZERO);
+        for c in contacts {
+            let (x0, d) = (c.rest_point_mm, c.displacement_mm());
+            for (r, x) in r.iter_mut().zip(xs) {
+                *r = x.distance(x0);
+            }
+            profile.weights(&r[..n], &mut w[..n]);
+            for (o, &w) in offset.iter_mut().zip(&w[..n]) {
+                *o += w * d;
+            }
+        }
+        for ((o, &x), &off) in os.iter_mut().zip(xs).zip(&offset) {
+            *o = x + off;
         }
     }
-    rest + offset
+}
+
+/// Eq. 17 for one vertex (see [`deform_slice`] for the definition).
+pub fn deformed_position<P: Profile>(rest: DVec3, profile: &P, contacts: &[Contact]) -> DVec3 {
+    let mut out = [DVec3::ZERO];
+    deform_slice(&[rest], profile, contacts, &mut out);
+    out[0]
 }
 
 /// The reference: eq. 17 evaluated for every vertex of the mesh.
@@ -45,9 +71,34 @@ pub fn deform_brute_force<P: Profile>(
     profile: &P,
     contacts: &[Contact],
 ) -> Vec<DVec3> {
-    rest.iter()
-        .map(|&x| deformed_position(x, profile, contacts))
-        .collect()
+    let mut out = vec![DVec3::ZERO; rest.len()];
+    deform_brute_force_into(rest, profile, contacts, &mut out);
+    out
+}
+
+/// [`deform_brute_force`] into a caller's buffer (`out.len()` positions are written).
+///
+/// This is the obvious per-frame alternative to [`Deformer`] and its speed baseline: one pass
+/// over every vertex, each tested against R before its weight is evaluated. It computes the
+/// same expression as [`deform_slice`] vertex by vertex, so the results are equal (they can
+/// differ only in the sign of a zero offset).
+pub fn deform_brute_force_into<P: Profile>(
+    rest: &[DVec3],
+    profile: &P,
+    contacts: &[Contact],
+    out: &mut [DVec3],
+) {
+    let radius = profile.radius_mm();
+    for (o, &x) in out.iter_mut().zip(rest) {
+        let mut offset = DVec3::ZERO;
+        for c in contacts {
+            let r = x.distance(c.rest_point_mm);
+            if r <= radius {
+                offset += profile.weight(r) * c.displacement_mm();
+            }
+        }
+        *o = x + offset;
+    }
 }
 
 /// Deforms a surface by eq. 17 at a cost that depends on the number of vertices within R of
@@ -62,29 +113,31 @@ pub struct Deformer<P: Profile> {
     profile: P,
     index: SpatialGrid,
     current: Vec<DVec3>,
-    /// Vertices the last call left away from rest (or possibly away: everything in range).
+    /// Vertices the last call may have left away from rest (everything it found in range).
     displaced: Vec<u32>,
-    /// `stamp[v] == epoch` marks `v` as already collected in this call.
-    stamp: Vec<u32>,
-    epoch: u32,
     changed: Vec<u32>,
     in_range: Vec<u32>,
+    /// Scratch: rest and new positions of the changed vertices.
+    gathered: Vec<DVec3>,
+    moved: Vec<DVec3>,
 }
 
 impl<P: Profile> Deformer<P> {
     /// Indexes the rest positions (mm) for the profile's radius.
     pub fn new(rest: &[DVec3], profile: P) -> Result<Self, GeomError> {
-        let cell = profile.radius_mm();
+        // Cells of R/3: the cells a query visits overhang its sphere by little, and there are
+        // still few of them to look up.
+        let cell = profile.radius_mm() / CELLS_PER_RADIUS;
         let index = SpatialGrid::new(rest, cell)?;
         Ok(Self {
             profile,
             index,
             current: rest.to_vec(),
             displaced: Vec::new(),
-            stamp: vec![0; rest.len()],
-            epoch: 0,
             changed: Vec::new(),
             in_range: Vec::new(),
+            gathered: Vec::new(),
+            moved: Vec::new(),
         })
     }
 
@@ -98,7 +151,8 @@ impl<P: Profile> Deformer<P> {
     /// [`Deformer::apply`].
     pub fn set_profile(&mut self, profile: P) -> Result<(), GeomError> {
         if profile.radius_mm() != self.profile.radius_mm() {
-            self.index = SpatialGrid::new(self.index.points(), profile.radius_mm())?;
+            self.index =
+                SpatialGrid::new(self.index.points(), profile.radius_mm() / CELLS_PER_RADIUS)?;
         }
         self.profile = profile;
         Ok(())
@@ -127,61 +181,79 @@ impl<P: Profile> Deformer<P> {
         self.apply_many(&[])
     }
 
-    /// Deforms for several simultaneous contacts (superposed, see [`deformed_position`]) and
+    /// Deforms for several simultaneous contacts (superposed, see [`deform_slice`]) and
     /// returns the vertices whose position may have changed since the last call: those in range
-    /// of a contact now and those that were displaced before. Sorted ascending, no repeats.
+    /// of a contact now, then those that were displaced before and are now out of range. No
+    /// repeats, in no particular order.
+    ///
+    /// Which vertices are in range is decided by one predicate ([`SpatialGrid::reaches`] with a
+    /// radius a hair wider than R, so the set is a superset of what eq. 17 moves), used both for
+    /// the grid query and for deciding which previously displaced vertices go back to rest.
     pub fn apply_many(&mut self, contacts: &[Contact]) -> &[u32] {
-        self.next_epoch();
+        let reach = self.profile.radius_mm() * (1.0 + 1e-12);
+        let in_reach = |p: DVec3| {
+            contacts
+                .iter()
+                .any(|c| SpatialGrid::reaches(c.rest_point_mm, reach, p))
+        };
+        // The new in-range set with its rest positions. A vertex near several contacts is
+        // taken from the first of them only.
         self.in_range.clear();
-        let radius = self.profile.radius_mm();
-        for c in contacts {
-            self.index
-                .within(c.rest_point_mm, radius, &mut self.in_range);
+        self.gathered.clear();
+        for (k, c) in contacts.iter().enumerate() {
+            let start = self.in_range.len();
+            self.index.within_points(
+                c.rest_point_mm,
+                reach,
+                &mut self.in_range,
+                &mut self.gathered,
+            );
+            if k > 0 {
+                // Drop what an earlier contact already found.
+                let earlier = &contacts[..k];
+                let mut keep = start;
+                for j in start..self.in_range.len() {
+                    let p = self.gathered[j];
+                    if !earlier
+                        .iter()
+                        .any(|e| SpatialGrid::reaches(e.rest_point_mm, reach, p))
+                    {
+                        self.in_range[keep] = self.in_range[j];
+                        self.gathered[keep] = p;
+                        keep += 1;
+                    }
+                }
+                self.in_range.truncate(keep);
+                self.gathered.truncate(keep);
+            }
         }
-        let epoch = self.epoch;
+        self.moved.resize(self.gathered.len(), DVec3::ZERO);
+        deform_slice(&self.gathered, &self.profile, contacts, &mut self.moved);
+        for (&v, &y) in self.in_range.iter().zip(&self.moved) {
+            self.current[v as usize] = y;
+        }
+        // Report the new set, then put back at rest what the last call moved and this one
+        // does not reach.
         self.changed.clear();
-        for &v in self.displaced.iter().chain(self.in_range.iter()) {
-            let s = &mut self.stamp[v as usize];
-            if *s != epoch {
-                *s = epoch;
+        self.changed.extend_from_slice(&self.in_range);
+        let rest = self.index.points();
+        for &v in &self.displaced {
+            let p = rest[v as usize];
+            if !in_reach(p) {
+                self.current[v as usize] = p;
                 self.changed.push(v);
             }
         }
-        self.changed.sort_unstable();
-        let rest = self.index.points();
-        for &v in &self.changed {
-            let v = v as usize;
-            self.current[v] = deformed_position(rest[v], &self.profile, contacts);
-        }
-        // The in-range set (deduplicated, from the stamps of this epoch) is what the next
-        // call has to consider displaced.
-        self.displaced.clear();
-        self.next_epoch();
-        let epoch = self.epoch;
-        for &v in &self.in_range {
-            let s = &mut self.stamp[v as usize];
-            if *s != epoch {
-                *s = epoch;
-                self.displaced.push(v);
-            }
-        }
+        std::mem::swap(&mut self.displaced, &mut self.in_range);
         &self.changed
     }
 
     /// The vertices reported by the last call, as one index range covering them all (for a
     /// renderer that uploads one contiguous slice); `None` when nothing changed.
     pub fn changed_range(&self) -> Option<std::ops::Range<usize>> {
-        let first = *self.changed.first()? as usize;
-        let last = *self.changed.last()? as usize;
+        let first = *self.changed.iter().min()? as usize;
+        let last = *self.changed.iter().max()? as usize;
         Some(first..last + 1)
-    }
-
-    fn next_epoch(&mut self) {
-        self.epoch = self.epoch.wrapping_add(1);
-        if self.epoch == 0 {
-            self.stamp.fill(0);
-            self.epoch = 1;
-        }
     }
 }
 
@@ -208,7 +280,8 @@ mod tests {
         for step in 0..40 {
             let x0 = DVec3::new(5.0 + 1.7 * step as f64, 10.0 + 0.9 * step as f64, 0.0);
             let tool = x0 + DVec3::new(0.3, -0.2, -2.0 - 0.1 * step as f64);
-            let changed = d.apply(x0, tool).to_vec();
+            let changed: std::collections::HashSet<u32> =
+                d.apply(x0, tool).iter().copied().collect();
             let want = deform_brute_force(
                 rest,
                 &profile,
@@ -221,10 +294,7 @@ mod tests {
             // Every vertex that moved is reported.
             for (v, (p, q)) in previous.iter().zip(&want).enumerate() {
                 if p != q {
-                    assert!(
-                        changed.binary_search(&(v as u32)).is_ok(),
-                        "vertex {v} unreported"
-                    );
+                    assert!(changed.contains(&(v as u32)), "vertex {v} unreported");
                 }
             }
             previous = want;

@@ -44,10 +44,13 @@
 //! shape.
 
 pub mod deform;
+mod exp;
 pub mod lem;
 pub mod profile;
 
-pub use deform::{Contact, Deformer, deform_brute_force, deformed_position};
+pub use deform::{
+    Contact, Deformer, deform_brute_force, deform_brute_force_into, deformed_position,
+};
 pub use lem::{LemError, LemSolution, LemSolver, LemTopology, Press};
 pub use profile::{
     AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, LemMaterial, Profile,

@@ -64,6 +64,14 @@ pub trait Profile {
     /// displacement that a point there follows. Zero for `r_mm > radius_mm()`.
     fn weight(&self, r_mm: f64) -> f64;
 
+    /// The weights at many radii at once (`out[k] = weight(r_mm[k])`, bit for bit); profiles
+    /// override it with a loop that vectorises.
+    fn weights(&self, r_mm: &[f64], out: &mut [f64]) {
+        for (o, &r) in out.iter_mut().zip(r_mm) {
+            *o = self.weight(r);
+        }
+    }
+
     /// The cut-off radius R, mm: points farther than this from the contact do not move.
     fn radius_mm(&self) -> f64;
 }
@@ -142,7 +150,7 @@ impl ClemProfile {
 
     /// The weight just inside the cut-off, `w(R)`: the jump the surface makes at r = R.
     pub fn jump_at_radius(&self) -> f64 {
-        self.exponent(self.radius_mm).exp()
+        self.weight(self.radius_mm)
     }
 
     /// Where on `[0, R]` the exponent is largest, and its value there. `f` is a cubic, so
@@ -182,11 +190,21 @@ pub fn clem_exponent(alpha: f64, c1: f64, c2: f64, r_mm: f64) -> f64 {
 }
 
 impl Profile for ClemProfile {
+    #[inline]
     fn weight(&self, r_mm: f64) -> f64 {
+        // Branch-free, so that `weights` vectorises (exp of a validated exponent is cheap and
+        // finite even where it is then discarded).
+        let w = crate::exp::exp(self.exponent(r_mm));
         if (0.0..=self.radius_mm).contains(&r_mm) {
-            self.exponent(r_mm).exp()
+            w
         } else {
             0.0
+        }
+    }
+
+    fn weights(&self, r_mm: &[f64], out: &mut [f64]) {
+        for (o, &r) in out.iter_mut().zip(r_mm) {
+            *o = self.weight(r);
         }
     }
 
@@ -347,6 +365,13 @@ impl Profile for AnyProfile {
         match self {
             Self::Clem(p) => p.weight(r_mm),
             Self::Continuum(p) => p.weight(r_mm),
+        }
+    }
+
+    fn weights(&self, r_mm: &[f64], out: &mut [f64]) {
+        match self {
+            Self::Clem(p) => p.weights(r_mm, out),
+            Self::Continuum(p) => p.weights(r_mm, out),
         }
     }
 

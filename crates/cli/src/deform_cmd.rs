@@ -1,0 +1,63 @@
+//! `clem deform`: eq. 17 applied to a mesh file.
+
+use crate::model_args::{ModelArgs, jump_note};
+use crate::parse;
+use anyhow::Result;
+use clap::Args;
+use clem_geom::DVec3;
+use clem_io::{MeshFormat, read_mesh, write_mesh};
+use clem_model::Deformer;
+use std::path::PathBuf;
+
+/// Arguments of `clem deform`.
+#[derive(Debug, Args)]
+pub struct DeformArgs {
+    /// The rest mesh (OBJ, PLY, STL).
+    #[arg(long)]
+    mesh: PathBuf,
+    /// x0: the touched point on the rest surface, X,Y,Z in mm.
+    #[arg(long, value_parser = parse::vec3, allow_hyphen_values = true)]
+    contact: DVec3,
+    /// The tool tip, X,Y,Z in mm.
+    #[arg(long, value_parser = parse::vec3, allow_hyphen_values = true)]
+    tool: DVec3,
+    #[command(flatten)]
+    model: ModelArgs,
+    /// The deformed mesh (format from the extension).
+    #[arg(long)]
+    out: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `clem deform`.
+pub fn run(args: &DeformArgs) -> Result<()> {
+    let profile = args.model.profile()?;
+    let format = MeshFormat::from_path(&args.out)?;
+    let mesh = read_mesh(&args.mesh)?;
+    let mut deformer = Deformer::new(mesh.positions(), profile)?;
+    let moved = deformer.apply(args.contact, args.tool).len();
+    let deformed = mesh.with_positions(deformer.positions().to_vec())?;
+    write_mesh(&args.out, &deformed, format)?;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "vertices": mesh.vertex_count(),
+                "moved": moved,
+                "out": args.out.display().to_string(),
+            })
+        );
+    } else {
+        println!(
+            "moved {moved} of {} vertices; wrote {}",
+            mesh.vertex_count(),
+            args.out.display()
+        );
+        if let Some(note) = jump_note(&profile) {
+            eprintln!("{note}");
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,102 @@
+//! The deformation-model options shared by `profile` and `deform`.
+
+use crate::parse;
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum};
+use clem_model::{AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, Profile};
+
+/// Which profile.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ModelKind {
+    /// The paper's C-LEM exponential (needs --alpha, --c1, --c2).
+    Clem,
+    /// The continuum Bessel-K0 solution (needs --lambda, --contact-radius).
+    Continuum,
+}
+
+/// Model selection and parameters.
+#[derive(Debug, Clone, Args)]
+pub struct ModelArgs {
+    /// Deformation model.
+    #[arg(long, value_enum)]
+    pub model: ModelKind,
+    /// C-LEM α (with r in mm).
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub alpha: Option<f64>,
+    /// C-LEM C1 (with r in mm).
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub c1: Option<f64>,
+    /// C-LEM C2.
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub c2: Option<f64>,
+    /// Continuum decay length λ = sqrt(k L0 / E), mm.
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub lambda: Option<f64>,
+    /// Continuum contact radius a, mm.
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub contact_radius: Option<f64>,
+    /// Cut-off radius R, mm: points farther from the contact do not move.
+    #[arg(long, default_value_t = DEFAULT_RADIUS_MM, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub radius: f64,
+}
+
+impl ModelArgs {
+    /// Builds the validated profile, naming the missing or refused parameter.
+    pub fn profile(&self) -> Result<AnyProfile> {
+        let need = |v: Option<f64>, flag: &str| -> Result<f64> {
+            v.with_context(|| format!("--model {} needs {flag}", self.model_name()))
+        };
+        let forbid = |v: Option<f64>, flag: &str| -> Result<()> {
+            if v.is_some() {
+                bail!("{flag} does not apply to --model {}", self.model_name());
+            }
+            Ok(())
+        };
+        Ok(match self.model {
+            ModelKind::Clem => {
+                forbid(self.lambda, "--lambda")?;
+                forbid(self.contact_radius, "--contact-radius")?;
+                let p = ClemProfile::new(
+                    need(self.alpha, "--alpha")?,
+                    need(self.c1, "--c1")?,
+                    need(self.c2, "--c2")?,
+                    self.radius,
+                )
+                .context("C-LEM parameters")?;
+                AnyProfile::Clem(p)
+            }
+            ModelKind::Continuum => {
+                forbid(self.alpha, "--alpha")?;
+                forbid(self.c1, "--c1")?;
+                forbid(self.c2, "--c2")?;
+                let p = ContinuumProfile::new(
+                    need(self.lambda, "--lambda")?,
+                    need(self.contact_radius, "--contact-radius")?,
+                    self.radius,
+                )
+                .context("continuum parameters")?;
+                AnyProfile::Continuum(p)
+            }
+        })
+    }
+
+    fn model_name(&self) -> &'static str {
+        match self.model {
+            ModelKind::Clem => "clem",
+            ModelKind::Continuum => "continuum",
+        }
+    }
+}
+
+/// A note for stderr when the C-LEM surface jumps noticeably at r = R.
+pub fn jump_note(profile: &AnyProfile) -> Option<String> {
+    match profile {
+        AnyProfile::Clem(p) if p.jump_at_radius() > 1e-3 => Some(format!(
+            "note: w(R) = {:.4}: at r = {} mm the surface jumps by {:.2} % of the tool displacement",
+            p.jump_at_radius(),
+            p.radius_mm(),
+            100.0 * p.jump_at_radius()
+        )),
+        _ => None,
+    }
+}

@@ -38,6 +38,7 @@ struct DeformerFigures {
 #[derive(Debug, Serialize)]
 struct LemFigures {
     elements: usize,
+    factor_nonzeros: usize,
     factor_ms: f64,
     refactor_numeric_ms: f64,
     new_contact_ms: f64,
@@ -193,6 +194,7 @@ fn bench_lem(side: usize, quick: bool) -> Result<LemFigures> {
     last?;
     Ok(LemFigures {
         elements: n,
+        factor_nonzeros: solver.factor_nonzeros(),
         factor_ms: ms(factor),
         refactor_numeric_ms: ms(refactor),
         new_contact_ms: ms(new_contact),
@@ -237,8 +239,9 @@ fn print_report(r: &Report) {
     );
     for l in &r.lem {
         println!(
-            "{:>9} {:>11.2} {:>13.2} {:>13.3} {:>15.3} {:>12.4} {:>15.2} {:>8.1}×",
+            "{:>9} {:>10} {:>11.2} {:>13.2} {:>13.3} {:>15.3} {:>12.4} {:>15.2} {:>8.1}×",
             l.elements,
+            l.factor_nonzeros,
             l.factor_ms,
             l.refactor_numeric_ms,
             l.new_contact_ms,

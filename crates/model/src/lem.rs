@@ -21,10 +21,11 @@
 
 use crate::profile::LemMaterial;
 use clem_geom::{DVec3, TriMesh};
+use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::prelude::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, factorize_symbolic_cholesky};
 use faer::sparse::{SparseColMat, Triplet};
-use faer::{Mat, MatMut, Side};
+use faer::{Conj, Mat, MatMut, Par, Side};
 use std::collections::VecDeque;
 use thiserror::Error;
 
@@ -269,7 +270,6 @@ struct ColumnCache {
 }
 
 /// A LEM model with its stiffness matrix factored, ready to answer contacts.
-#[derive(Debug, Clone)]
 pub struct LemSolver {
     topology: LemTopology,
     material: LemMaterial,
@@ -277,8 +277,12 @@ pub struct LemSolver {
     free_of: Vec<u32>,
     /// Free index → full element index.
     element_of: Vec<u32>,
-    symbolic: SymbolicLlt<usize>,
-    llt: Llt<usize, f64>,
+    /// Fill-reducing ordering and structure of the factor (computed once).
+    symbolic: SymbolicCholesky<usize>,
+    /// Numerical values of the Cholesky factor L.
+    factor_values: Vec<f64>,
+    /// Scratch for one triangular solve, allocated once.
+    solve_scratch: MemBuffer,
     /// `w = K⁻¹ a` over the free elements.
     area_response: Vec<f64>,
     /// `a·w`, mm⁵/N, used by eq. (5).
@@ -287,7 +291,26 @@ pub struct LemSolver {
     solves: u64,
 }
 
+impl std::fmt::Debug for LemSolver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("LemSolver")
+            .field("elements", &self.topology.len())
+            .field("free", &self.element_of.len())
+            .field("material", &self.material)
+            .field("factor_nonzeros", &self.factor_values.len())
+            .field("cached_columns", &self.cache.columns.len())
+            .field("solves", &self.solves)
+            .finish()
+    }
+}
+
 const PINNED: u32 = u32::MAX;
+
+/// Factorization and solves run on the calling thread: on a workstation the other cores
+/// belong to the haptic servo loop and the renderer, and for one right-hand side faer's
+/// parallel solve was slower than the sequential one on 2 cores (5.0 vs 9.2 ms at 40k
+/// elements).
+const PAR: Par = Par::Seq;
 
 impl LemSolver {
     /// Assembles `K` for `topology` and `material` (E and k; the rest lengths come from the
@@ -324,16 +347,24 @@ impl LemSolver {
             return Err(LemError::Empty);
         }
         let matrix = assemble(&topology, &material, &free_of, element_of.len())?;
-        let symbolic = SymbolicLlt::try_new(matrix.symbolic(), Side::Lower)
-            .map_err(|e| LemError::Factorization(e.to_string()))?;
-        let llt = factor(&symbolic, &matrix)?;
+        let symbolic = factorize_symbolic_cholesky(
+            matrix.symbolic(),
+            Side::Lower,
+            Default::default(),
+            Default::default(),
+        )
+        .map_err(|e| LemError::Factorization(format!("{e:?}")))?;
+        let factor_values = factor(&symbolic, &matrix)?;
+        let solve_scratch = MemBuffer::try_new(symbolic.solve_in_place_scratch::<f64>(1, PAR))
+            .map_err(|e| LemError::Factorization(format!("{e:?}")))?;
         let mut solver = Self {
             topology,
             material,
             free_of,
             element_of,
             symbolic,
-            llt,
+            factor_values,
+            solve_scratch,
             area_response: Vec::new(),
             a_dot_w: 0.0,
             cache: ColumnCache {
@@ -377,7 +408,7 @@ impl LemSolver {
             &self.free_of,
             self.element_of.len(),
         )?;
-        self.llt = factor(&self.symbolic, &matrix)?;
+        self.factor_values = factor(&self.symbolic, &matrix)?;
         self.material = material;
         self.cache.columns.clear();
         self.update_area_response();
@@ -476,11 +507,20 @@ impl LemSolver {
         })
     }
 
+    /// Number of stored nonzeros of the Cholesky factor L (its fill).
+    pub fn factor_nonzeros(&self) -> usize {
+        self.factor_values.len()
+    }
+
     /// Solves `K x = b` over the free elements, in place.
     fn solve_in_place(&mut self, rhs: &mut [f64]) {
         let len = rhs.len();
-        self.llt
-            .solve_in_place(MatMut::from_column_major_slice_mut(rhs, len, 1));
+        LltRef::new(&self.symbolic, &self.factor_values).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, len, 1),
+            PAR,
+            MemStack::new(&mut self.solve_scratch),
+        );
         self.solves += 1;
     }
 
@@ -567,10 +607,30 @@ fn assemble(
         .map_err(|e| LemError::Factorization(format!("{e:?}")))
 }
 
+/// The numerical Cholesky factor of `matrix` (lower triangle given) for its symbolic analysis.
 fn factor(
-    symbolic: &SymbolicLlt<usize>,
+    symbolic: &SymbolicCholesky<usize>,
     matrix: &SparseColMat<usize, f64>,
-) -> Result<Llt<usize, f64>, LemError> {
-    Llt::try_new_with_symbolic(symbolic.clone(), matrix.as_ref(), Side::Lower)
-        .map_err(|e| LemError::Factorization(e.to_string()))
+) -> Result<Vec<f64>, LemError> {
+    let fail = |e: String| LemError::Factorization(e);
+    let mut values = Vec::new();
+    values
+        .try_reserve_exact(symbolic.len_val())
+        .map_err(|e| fail(format!("{e}")))?;
+    values.resize(symbolic.len_val(), 0.0);
+    let mut scratch =
+        MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<f64>(PAR, Default::default()))
+            .map_err(|e| fail(format!("{e:?}")))?;
+    symbolic
+        .factorize_numeric_llt(
+            &mut values,
+            matrix.as_ref(),
+            Side::Lower,
+            Default::default(),
+            PAR,
+            MemStack::new(&mut scratch),
+            Default::default(),
+        )
+        .map_err(|e| fail(format!("{e:?}")))?;
+    Ok(values)
 }

@@ -3,9 +3,11 @@
 
 mod bench;
 mod deform_cmd;
+mod fit_cmd;
 mod lem_cmd;
 mod model_args;
 mod parse;
+mod plot;
 mod profile_cmd;
 
 use clap::{Parser, Subcommand};
@@ -27,6 +29,8 @@ enum Command {
     Lem(lem_cmd::LemArgs),
     /// Deform a mesh by eq. 17 for one contact and write it (same vertex order and faces).
     Deform(deform_cmd::DeformArgs),
+    /// Fit deformation parameters to a measured profile (CSV) or to two scans (rest, pressed).
+    Fit(fit_cmd::FitArgs),
     /// Measure the headline speed figures, each beside its baseline.
     Bench(bench::BenchArgs),
 }
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
         Some(Command::Profile(a)) => profile_cmd::run(&a),
         Some(Command::Lem(a)) => lem_cmd::run(&a),
         Some(Command::Deform(a)) => deform_cmd::run(&a),
+        Some(Command::Fit(a)) => fit_cmd::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {
@@ -111,6 +116,7 @@ The trainer window is not built yet; these commands are available now:
   clem profile   tabulate the C-LEM or continuum deformation profile w(r)
   clem lem       solve the discrete Long Element Method on a grid or a mesh
   clem deform    deform a mesh (OBJ, PLY, STL) around a contact by eq. 17
+  clem fit       fit C-LEM or continuum parameters to a measured profile or two scans
   clem bench     measure the deformer and the LEM solver against their baselines
 
 Run `clem <command> --help` for the options of each.",

@@ -3,7 +3,9 @@
 use crate::parse;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
+use clem_io::{ParamModel, ParamSet, read_params};
 use clem_model::{AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, Profile};
+use std::path::PathBuf;
 
 /// Which profile.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -14,12 +16,18 @@ pub enum ModelKind {
     Continuum,
 }
 
-/// Model selection and parameters.
+/// Model selection and parameters: `--model` with its parameters, or a saved set.
 #[derive(Debug, Clone, Args)]
 pub struct ModelArgs {
     /// Deformation model.
-    #[arg(long, value_enum)]
-    pub model: ModelKind,
+    #[arg(long, value_enum, required_unless_present = "params")]
+    pub model: Option<ModelKind>,
+    /// A parameter file written by `clem fit --save` (instead of --model and its parameters).
+    #[arg(long, conflicts_with = "model")]
+    pub params: Option<PathBuf>,
+    /// The set to use from --params (needed when the file holds several).
+    #[arg(long, requires = "params")]
+    pub set: Option<String>,
     /// C-LEM α (with r in mm).
     #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
     pub alpha: Option<f64>,
@@ -35,14 +43,22 @@ pub struct ModelArgs {
     /// Continuum contact radius a, mm.
     #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
     pub contact_radius: Option<f64>,
-    /// Cut-off radius R, mm: points farther from the contact do not move.
-    #[arg(long, default_value_t = DEFAULT_RADIUS_MM, value_parser = parse::finite, allow_hyphen_values = true)]
-    pub radius: f64,
+    /// Cut-off radius R, mm: points farther from the contact do not move [default: 15, or the
+    /// parameter set's].
+    #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
+    pub radius: Option<f64>,
 }
 
 impl ModelArgs {
     /// Builds the validated profile, naming the missing or refused parameter.
     pub fn profile(&self) -> Result<AnyProfile> {
+        if let Some(path) = &self.params {
+            let file = read_params(path)?;
+            let (name, set) = file.set(self.set.as_deref())?;
+            return profile_of_set(set, self.radius)
+                .with_context(|| format!("{}: set '{name}'", path.display()));
+        }
+        let radius = self.radius.unwrap_or(DEFAULT_RADIUS_MM);
         let need = |v: Option<f64>, flag: &str| -> Result<f64> {
             v.with_context(|| format!("--model {} needs {flag}", self.model_name()))
         };
@@ -53,26 +69,26 @@ impl ModelArgs {
             Ok(())
         };
         Ok(match self.model {
-            ModelKind::Clem => {
+            Some(ModelKind::Clem) | None => {
                 forbid(self.lambda, "--lambda")?;
                 forbid(self.contact_radius, "--contact-radius")?;
                 let p = ClemProfile::new(
                     need(self.alpha, "--alpha")?,
                     need(self.c1, "--c1")?,
                     need(self.c2, "--c2")?,
-                    self.radius,
+                    radius,
                 )
                 .context("C-LEM parameters")?;
                 AnyProfile::Clem(p)
             }
-            ModelKind::Continuum => {
+            Some(ModelKind::Continuum) => {
                 forbid(self.alpha, "--alpha")?;
                 forbid(self.c1, "--c1")?;
                 forbid(self.c2, "--c2")?;
                 let p = ContinuumProfile::new(
                     need(self.lambda, "--lambda")?,
                     need(self.contact_radius, "--contact-radius")?,
-                    self.radius,
+                    radius,
                 )
                 .context("continuum parameters")?;
                 AnyProfile::Continuum(p)
@@ -82,10 +98,22 @@ impl ModelArgs {
 
     fn model_name(&self) -> &'static str {
         match self.model {
-            ModelKind::Clem => "clem",
-            ModelKind::Continuum => "continuum",
+            Some(ModelKind::Clem) | None => "clem",
+            Some(ModelKind::Continuum) => "continuum",
         }
     }
+}
+
+/// The validated profile of a saved parameter set (`radius_mm` overrides the set's radius).
+pub fn profile_of_set(set: &ParamSet, radius_mm: Option<f64>) -> Result<AnyProfile> {
+    let radius = radius_mm.unwrap_or(set.radius_mm);
+    Ok(match set.model {
+        ParamModel::Clem { alpha, c1, c2 } => ClemProfile::new(alpha, c1, c2, radius)?.into(),
+        ParamModel::Continuum {
+            lambda_mm,
+            contact_radius_mm,
+        } => ContinuumProfile::new(lambda_mm, contact_radius_mm, radius)?.into(),
+    })
 }
 
 /// A note for stderr when the C-LEM surface jumps noticeably at r = R.

@@ -49,4 +49,7 @@ pub enum GeomError {
         /// The value given.
         value: f64,
     },
+    /// The ray-cast index (parry3d's BVH) could not be built from the mesh.
+    #[error("could not index the mesh for ray casts: {0}")]
+    RayIndex(String),
 }

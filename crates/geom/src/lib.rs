@@ -1,14 +1,16 @@
 //! Geometry for clem: triangle meshes, their normals, vertex areas and adjacency, and a
 //! spatial grid that answers "every vertex within R of a point" in time proportional to the
-//! answer.
+//! answer, and ray casts and nearest-point queries against a mesh (a BVH from parry3d).
 //!
 //! Units: positions are in millimetres, areas in mm². No file IO lives here (see `clem-io`).
 
 mod error;
 mod grid_index;
 mod mesh;
+mod ray;
 
 pub use error::GeomError;
 pub use glam::DVec3;
 pub use grid_index::SpatialGrid;
 pub use mesh::{Adjacency, TriMesh};
+pub use ray::{RayCaster, RayHit, SurfacePoint};

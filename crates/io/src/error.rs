@@ -73,6 +73,53 @@ pub enum IoError {
         /// Why the mesh does not fit the format.
         reason: String,
     },
+    /// A parameter file parsed as TOML but does not hold valid parameter sets: a missing,
+    /// unknown or misspelt key, an unknown model, a value of the wrong type, a number that is
+    /// not finite or out of range, or no sets at all. `reason` names the set and the key.
+    #[error("{}: {reason}", .path.display())]
+    Params {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong, on one line, e.g. ``"set `needle`: missing key `alpha`"``.
+        reason: String,
+    },
+    /// A parameter set was asked for that the file does not hold, or none was named and the
+    /// file holds several. The caller can offer `available` to the user.
+    #[error("{}", no_such_set_message(.path, .requested.as_deref(), .available))]
+    NoSuchSet {
+        /// The file.
+        path: PathBuf,
+        /// The name asked for; `None` when no name was given and the file holds several sets.
+        requested: Option<String>,
+        /// The names of the sets the file holds, sorted.
+        available: Vec<String>,
+    },
+}
+
+/// The message of [`IoError::NoSuchSet`].
+fn no_such_set_message(path: &Path, requested: Option<&str>, available: &[String]) -> String {
+    let names = if available.is_empty() {
+        "none".to_string()
+    } else {
+        let quoted: Vec<String> = available
+            .iter()
+            .map(|n| format!("`{}`", n.escape_debug()))
+            .collect();
+        quoted.join(", ")
+    };
+    match requested {
+        Some(name) => format!(
+            "{} has no parameter set named `{}`; its sets: {names}",
+            path.display(),
+            name.escape_debug()
+        ),
+        None if available.is_empty() => format!("{} holds no parameter sets", path.display()),
+        None => format!(
+            "{} holds {} parameter sets ({names}); name the one to use",
+            path.display(),
+            available.len()
+        ),
+    }
 }
 
 impl IoError {
@@ -85,7 +132,9 @@ impl IoError {
             | Self::InvalidMesh { path, .. }
             | Self::NoPoints { path }
             | Self::Write { path, .. }
-            | Self::Unrepresentable { path, .. } => path,
+            | Self::Unrepresentable { path, .. }
+            | Self::Params { path, .. }
+            | Self::NoSuchSet { path, .. } => path,
         }
     }
 
@@ -107,6 +156,14 @@ impl IoError {
         Self::InvalidMesh {
             path: path.to_path_buf(),
             source,
+        }
+    }
+
+    /// A parameter-file error whose reason is squeezed onto one line of bounded length.
+    pub(crate) fn params(path: &Path, reason: impl AsRef<str>) -> Self {
+        Self::Params {
+            path: path.to_path_buf(),
+            reason: one_line(reason.as_ref()),
         }
     }
 

@@ -4,6 +4,12 @@
 //! binary), and [`read_points`] for point sets such as surface scans (PLY, OBJ, STL, XYZ).
 //! Coordinates are millimetres, stored and read without scaling.
 //!
+//! Measured profiles: [`read_profile_csv`] for CSV files with columns `r_mm` and
+//! `displacement_mm`.
+//!
+//! Parameter files: [`read_params`] and [`save_param_set`] for named sets of fitted
+//! deformation parameters ([`ParamFile`], [`ParamSet`], [`ParamModel`]) in TOML.
+//!
 //! Every failure is an [`IoError`] whose message is one line naming the file and the problem;
 //! malformed, truncated or hostile files are refused, never panicked on, and header counts are
 //! checked against the file size before anything is allocated for them. Writes go to a
@@ -12,6 +18,10 @@
 mod error;
 mod file;
 mod mesh;
+mod params;
+mod profile_csv;
 
 pub use error::IoError;
 pub use mesh::{MeshFormat, read_mesh, read_points, write_mesh};
+pub use params::{ParamFile, ParamModel, ParamSet, read_params, save_param_set};
+pub use profile_csv::read_profile_csv;

@@ -45,8 +45,10 @@
 
 pub mod deform;
 mod exp;
+pub mod fit;
 pub mod lem;
 pub mod profile;
+pub mod scan;
 
 pub use deform::{
     Contact, Deformer, deform_brute_force, deform_brute_force_into, deformed_position,
@@ -56,3 +58,4 @@ pub use profile::{
     AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, LemMaterial, Profile,
     ProfileError,
 };
+pub use scan::{ScanError, ScanOptions, ScanProfile, ScanSurface, profile_from_scans};

@@ -12,10 +12,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_geom::{DVec3, SpatialGrid, TriMesh};
+use clem_model::fit::{FitModel, fit, normalise};
 use clem_model::scan::{DropReason, MeasureAlong, Sampling, ScanRole};
 use clem_model::{
-    ClemProfile, Deformer, Profile, ScanError, ScanOptions, ScanProfile, ScanSurface,
-    profile_from_scans,
+    AnyProfile, ClemProfile, ContinuumProfile, Deformer, Profile, ScanError, ScanOptions,
+    ScanProfile, ScanSurface, profile_from_scans,
 };
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -77,7 +78,12 @@ impl Noise {
 
 /// The mesh pressed by eq. 17 at `contact` by U along `-normal`, plus gaussian noise.
 fn press(mesh: &TriMesh, contact: DVec3, normal: DVec3) -> TriMesh {
-    let mut d = Deformer::new(mesh.positions(), truth()).unwrap();
+    press_with(mesh, contact, normal, truth())
+}
+
+/// [`press`] with another profile.
+fn press_with<P: Profile>(mesh: &TriMesh, contact: DVec3, normal: DVec3, profile: P) -> TriMesh {
+    let mut d = Deformer::new(mesh.positions(), profile).unwrap();
     d.apply(contact, contact - DEPTH_MM * normal);
     let mut noise = Noise(0x5eed);
     let positions = d
@@ -463,12 +469,9 @@ fn refined_patch(mesh: &TriMesh, centre: DVec3, radius_mm: f64, levels: usize) -
     TriMesh::new(used, triangles).unwrap()
 }
 
-#[test]
-fn torso_chest_profile_matches_the_weight() {
-    let Some(path) = data("meshes/Torso.obj") else {
-        return;
-    };
-    let torso = clem_io::read_mesh(&path).unwrap();
+/// A contact on the upper chest of the Torso mesh, below the clavicle, with its normal: inside
+/// a triangle, not at a vertex.
+fn torso_contact(torso: &TriMesh) -> (DVec3, DVec3) {
     let (p, normals) = (torso.positions(), torso.vertex_normals());
     // A vertex of the upper chest below the clavicle (the face looks along −y, z is up): in
     // that box, the one whose surroundings within 20 mm turn least.
@@ -504,7 +507,17 @@ fn torso_chest_profile_matches_the_weight() {
         .map(|k| b[k] * normals[t[k] as usize])
         .sum::<DVec3>()
         .normalize();
-    println!("torso contact: {contact} in triangle {t:?}, normal {normal}");
+    (contact, normal)
+}
+
+#[test]
+fn torso_chest_profile_matches_the_weight() {
+    let Some(path) = data("meshes/Torso.obj") else {
+        return;
+    };
+    let torso = clem_io::read_mesh(&path).unwrap();
+    let (contact, normal) = torso_contact(&torso);
+    println!("torso contact: {contact}, normal {normal}");
     // The pressed scan: the torso within 18 mm of the contact split 7 times (edges of
     // 0.03–0.14 mm), pressed there by eq. 17 along the inward normal, noisy.
     let pressed = press(&refined_patch(&torso, contact, 18.0, 7), contact, normal);
@@ -678,5 +691,107 @@ fn refusals_say_what_is_wrong() {
     assert!(matches!(e, ScanError::BadDirection { .. }), "{e}");
     for m in messages {
         println!("{m}");
+    }
+}
+
+/// The C-LEM and continuum truths of the recovery tests: profiles whose every parameter
+/// shapes the dent enough to be measured (α = 0.004 changes w by 15 % at 6 mm).
+fn recovery_truths() -> [(FitModel, AnyProfile, Vec<(&'static str, f64)>); 2] {
+    [
+        (
+            FitModel::Clem,
+            ClemProfile::new(0.004, 0.1, 0.0, 15.0).unwrap().into(),
+            vec![("alpha", 0.004), ("c1", 0.1), ("c2", 0.0)],
+        ),
+        (
+            FitModel::Continuum,
+            ContinuumProfile::new(4.0, 1.5, 15.0).unwrap().into(),
+            vec![("lambda_mm", 4.0), ("contact_radius_mm", 1.5)],
+        ),
+    ]
+}
+
+/// Measures the profile of a scan pair (radial bins) and fits `model`; every parameter must
+/// come back within `tolerance` relative (c2, whose truth is 0, within `tolerance` absolute:
+/// that share of the amplitude e^{c2}).
+fn assert_recovers(
+    tolerance: f64,
+    label: &str,
+    rest: &ScanSurface,
+    pressed: &ScanSurface,
+    contact: DVec3,
+    model: FitModel,
+    want: &[(&str, f64)],
+) {
+    let radial = options(Sampling::Radial, MeasureAlong::ContactNormal);
+    let measured = profile_from_scans(rest, pressed, contact, &radial).unwrap();
+    let raw: Vec<(f64, f64)> = measured
+        .samples
+        .iter()
+        .map(|s| (s.r_mm, s.displacement_mm))
+        .collect();
+    let fitted = fit(&normalise(&raw).unwrap(), model, 15.0).unwrap();
+    for &(name, truth) in want {
+        let got = fitted.value(name).unwrap();
+        let ok = if truth == 0.0 {
+            got.abs() <= tolerance
+        } else {
+            (got - truth).abs() <= tolerance * truth.abs()
+        };
+        println!(
+            "{label}: {name} = {got:.6} (truth {truth}), rmse {:.4}",
+            fitted.rmse
+        );
+        assert!(ok, "{label}: {name} = {got} vs truth {truth}");
+    }
+}
+
+/// Pressed meshes give the parameters back within 5 %. Pressed point clouds within 12 %: the
+/// local surface fits round off the dent's cone point at the contact over about one fit
+/// radius (0.6 mm), which the fit reads as a smaller C1 and α.
+#[test]
+fn a_curved_scan_pair_gives_back_its_parameters() {
+    for (model, truth, want) in recovery_truths() {
+        let rest = ScanSurface::Mesh(cylinder_mesh(25.0, 0.5, 0.0, (0.0, 0.0)));
+        let pressed = press_with(
+            &cylinder_mesh(25.0, 0.2, 30.0, (0.11, 0.07)),
+            DVec3::ZERO,
+            DVec3::Z,
+            truth,
+        );
+        let label = format!("cylinder, {}", model.name());
+        let mesh = ScanSurface::Mesh(pressed.clone());
+        assert_recovers(0.05, &label, &rest, &mesh, DVec3::ZERO, model, &want);
+        let cloud = ScanSurface::Points(pressed.positions().iter().step_by(3).copied().collect());
+        let label = format!("{label}, cloud");
+        assert_recovers(0.12, &label, &rest, &cloud, DVec3::ZERO, model, &want);
+    }
+}
+
+/// On the real skin mesh every parameter comes back within 2 % but C-LEM's α, within 7 %
+/// (measured 6.2 %): α only shapes the tail, 6–12 mm out, where the dent is under 0.2 mm
+/// deep and the 0.02 mm scan noise and the coarse (15 mm) rest triangles weigh most.
+#[test]
+fn the_torso_pressed_by_the_deformer_gives_back_its_parameters() {
+    let Some(path) = data("meshes/Torso.obj") else {
+        return;
+    };
+    let torso = clem_io::read_mesh(&path).unwrap();
+    let (contact, normal) = torso_contact(&torso);
+    let rest = ScanSurface::Mesh(torso.clone());
+    for (model, truth, want) in recovery_truths() {
+        // Resampled (the patch near the contact split 7 times), pressed, noisy.
+        let pressed = press_with(
+            &refined_patch(&torso, contact, 18.0, 6),
+            contact,
+            normal,
+            truth,
+        );
+        let label = format!("torso, {}", model.name());
+        let mesh = ScanSurface::Mesh(pressed.clone());
+        assert_recovers(0.07, &label, &rest, &mesh, contact, model, &want);
+        let cloud = ScanSurface::Points(pressed.positions().iter().step_by(2).copied().collect());
+        let label = format!("{label}, cloud");
+        assert_recovers(0.12, &label, &rest, &cloud, contact, model, &want);
     }
 }

@@ -694,9 +694,12 @@ fn refusals_say_what_is_wrong() {
     }
 }
 
+/// Parameter names with their true values.
+type Truth = Vec<(&'static str, f64)>;
+
 /// The C-LEM and continuum truths of the recovery tests: profiles whose every parameter
 /// shapes the dent enough to be measured (α = 0.004 changes w by 15 % at 6 mm).
-fn recovery_truths() -> [(FitModel, AnyProfile, Vec<(&'static str, f64)>); 2] {
+fn recovery_truths() -> [(FitModel, AnyProfile, Truth); 2] {
     [
         (
             FitModel::Clem,

@@ -71,7 +71,7 @@ def main():
         for model, name, w in cases:
             y = w + 0.01 * rng.standard_normal(r.size)
             path = Path(d) / f"{name}.csv"
-            path.write_text("r_mm,displacement_mm\n" + "".join(f"{a!r},{-3.0 * b!r}\n" for a, b in zip(r, y)))
+            path.write_text("r_mm,displacement_mm\n" + "".join(f"{float(a)!r},{float(-3.0 * b)!r}\n" for a, b in zip(r, y)))
             out = subprocess.run([args.clem, "fit", "--profile", str(path), "--model", model, "--json"],
                                  capture_output=True, text=True)
             if out.returncode != 0:

@@ -86,17 +86,24 @@ pub struct FitArgs {
     /// What the profile was measured with (stored with the saved set).
     #[arg(long, default_value = "needle")]
     indenter: String,
+    /// Where the data came from, stored with the saved set and used as the plot's title
+    /// [default: the input files].
+    #[arg(long)]
+    source: Option<String>,
 }
 
 /// Runs `clem fit`.
 pub fn run(args: &FitArgs) -> Result<()> {
     let Measured { raw, source, scan } = measured(args)?;
-    let samples = normalise(&raw).context("the measured profile")?;
+    let source = args.source.clone().unwrap_or(source);
+    // Every refusal of the data names where it came from.
+    let samples = normalise(&raw).with_context(|| source.clone())?;
     let fits = match args.model {
-        FitChoice::Clem => vec![fit(&samples, FitModel::Clem, args.radius)?],
-        FitChoice::Continuum => vec![fit(&samples, FitModel::Continuum, args.radius)?],
-        FitChoice::All => fit_all(&samples, args.radius)?,
-    };
+        FitChoice::Clem => fit(&samples, FitModel::Clem, args.radius).map(|f| vec![f]),
+        FitChoice::Continuum => fit(&samples, FitModel::Continuum, args.radius).map(|f| vec![f]),
+        FitChoice::All => fit_all(&samples, args.radius),
+    }
+    .with_context(|| source.clone())?;
     if let Some(path) = &args.plot {
         draw(path, &source, &samples, &fits, args.radius)?;
     }
@@ -322,5 +329,15 @@ fn draw(
             }
         })
         .collect();
-    plot_fit(path, source, &measured, &curves)
+    // A long description would run off the picture: keep the title to one short line.
+    let title: String = if source.chars().count() > 64 {
+        source
+            .chars()
+            .take(63)
+            .chain(std::iter::once('…'))
+            .collect()
+    } else {
+        source.to_string()
+    };
+    plot_fit(path, &title, &measured, &curves)
 }

@@ -24,6 +24,14 @@ pub struct LemArgs {
     /// Grid: the pressed element, I,J (element (i, j) sits at x = i·h, y = j·h).
     #[arg(long, value_parser = parse::pair)]
     press: Option<(usize, usize)>,
+    /// Grid: press every element within this distance of --press as well, all to the same
+    /// depth (a rigid flat-ended indenter such as a fingertip), mm.
+    #[arg(long, value_parser = parse::positive, conflicts_with = "mesh")]
+    press_radius: Option<f64>,
+    /// Grid: also write the radial profile, CSV `r_mm,displacement_mm` for every element
+    /// (r from the pressed element), ready for `clem fit --profile`.
+    #[arg(long, conflicts_with = "mesh")]
+    profile_out: Option<PathBuf>,
     /// Mesh: the surface mesh (OBJ, PLY, STL); one element per vertex.
     #[arg(long)]
     mesh: Option<PathBuf>,
@@ -73,10 +81,31 @@ pub fn run(args: &LemArgs) -> Result<()> {
         bail!("--press {i},{j} is outside the {nx} × {ny} grid");
     }
     let topology = LemTopology::grid(nx, ny, h, args.length).context("grid")?;
-    let element = j * nx + i;
-    let (solver, solution) = solve(topology, material, element, args)?;
+    let centre = j * nx + i;
+    let x0 = topology.positions_mm()[centre];
+    let presses: Vec<Press> = match args.press_radius {
+        None => vec![Press::depth(centre, args.depth)],
+        Some(radius) => topology
+            .positions_mm()
+            .iter()
+            .enumerate()
+            .filter(|(_, p)| p.distance(x0) <= radius)
+            .map(|(e, _)| Press::depth(e, args.depth))
+            .collect(),
+    };
+    let mut solver = LemSolver::new(topology, material, &[])?;
+    let solution = solver.solve(&presses, args.incompressible)?;
     if let Some(out) = &args.out {
         write_grid_csv(out, nx, h, &solution).with_context(|| format!("{}", out.display()))?;
+    }
+    if let Some(out) = &args.profile_out {
+        let rows = solver
+            .topology()
+            .positions_mm()
+            .iter()
+            .zip(&solution.dl_mm)
+            .map(|(p, &dl)| (p.distance(x0), dl));
+        write_profile_csv(out, rows).with_context(|| format!("{}", out.display()))?;
     }
     report(args, &solver, &solution)
 }
@@ -123,15 +152,13 @@ fn run_mesh(args: &LemArgs, mesh_path: &Path, material: LemMaterial) -> Result<(
     report(args, &solver, &solution)
 }
 
-fn solve(
-    topology: LemTopology,
-    material: LemMaterial,
-    element: usize,
-    args: &LemArgs,
-) -> Result<(LemSolver, LemSolution)> {
-    let mut solver = LemSolver::new(topology, material, &[])?;
-    let solution = solver.solve(&[Press::depth(element, args.depth)], args.incompressible)?;
-    Ok((solver, solution))
+fn write_profile_csv(path: &Path, rows: impl Iterator<Item = (f64, f64)>) -> std::io::Result<()> {
+    let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
+    writeln!(w, "r_mm,displacement_mm")?;
+    for (r, d) in rows {
+        writeln!(w, "{r},{d}")?;
+    }
+    w.flush()
 }
 
 fn write_grid_csv(path: &Path, nx: usize, h: f64, s: &LemSolution) -> std::io::Result<()> {
@@ -145,7 +172,8 @@ fn write_grid_csv(path: &Path, nx: usize, h: f64, s: &LemSolution) -> std::io::R
 }
 
 fn report(args: &LemArgs, solver: &LemSolver, s: &LemSolution) -> Result<()> {
-    let force = s.forces_n[0];
+    // With a flat indenter every pressed element pushes back: the tool feels their sum.
+    let force: f64 = s.forces_n.iter().sum();
     let volume = s.volume_change_mm3(solver.topology());
     let elements = solver.topology().len();
     if args.json {

@@ -1,14 +1,16 @@
 //! `clem bench`: the headline speed figures, each measured beside its baseline in the same run.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use clem_geom::{DVec3, TriMesh};
+use clem_model::fit::{FitModel, ProfileSample, fit};
 use clem_model::{
-    ClemProfile, Contact, Deformer, LemMaterial, LemSolver, LemTopology, Press,
-    deform_brute_force_into,
+    ClemProfile, Contact, Deformer, LemMaterial, LemSolver, LemTopology, Press, Profile,
+    ScanOptions, ScanSurface, deform_brute_force_into, profile_from_scans,
 };
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// Arguments of `clem bench`.
@@ -48,11 +50,41 @@ struct LemFigures {
     speedup_vs_refactor: f64,
 }
 
+/// Samples in the fitting benchmark's synthetic profile.
+const FIT_SAMPLES: usize = 1000;
+
+/// The indentation of the Torso scan pair, mm.
+const TORSO_PRESS_MM: f64 = 5.0;
+
+#[derive(Debug, Serialize)]
+struct FitFigures {
+    /// Samples the fits used (all of the synthetic profile: r in 0..15 mm).
+    samples_used: usize,
+    clem_1000_samples_ms: f64,
+    continuum_1000_samples_ms: f64,
+    /// The Torso mesh used for the scan figures; `None` when it was not found.
+    torso: Option<String>,
+    torso_vertices: Option<usize>,
+    /// The scan pair's contact (a chest vertex), mm.
+    torso_contact_mm: Option<[f64; 3]>,
+    /// `profile_from_scans`, radial, default options: rest = the Torso mesh, pressed = it
+    /// deformed by eq. 17 at the contact.
+    scan_profile_torso_mesh_ms: Option<f64>,
+    /// The same with the pressed scan as a point cloud of every other vertex.
+    scan_profile_torso_cloud_ms: Option<f64>,
+    /// Measurements each of the two used (of the 2938 sample lines).
+    scan_mesh_measurements: Option<usize>,
+    scan_cloud_measurements: Option<usize>,
+    /// Why the scan figures are missing, when they are.
+    torso_skipped: Option<String>,
+}
+
 #[derive(Debug, Serialize)]
 struct Report {
     quick: bool,
     deformer: Vec<DeformerFigures>,
     lem: Vec<LemFigures>,
+    fit: FitFigures,
 }
 
 /// Median wall time of `reps` runs of `f` (after one warm-up run).
@@ -85,27 +117,36 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         &[100, 200, 300]
     };
-    let bar = ProgressBar::new((sides.len() + grids.len()) as u64);
+    let bar = ProgressBar::new((sides.len() + grids.len() + 2) as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} [{elapsed}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut report = Report {
-        quick: args.quick,
-        deformer: Vec::new(),
-        lem: Vec::new(),
-    };
+    let mut deformer = Vec::new();
+    let mut lem = Vec::new();
     for &side in sides {
         bar.set_message(format!("deformer, {} vertices", side * side));
-        report.deformer.push(bench_deformer(side, args.quick)?);
+        deformer.push(bench_deformer(side, args.quick)?);
         bar.inc(1);
     }
     for &side in grids {
         bar.set_message(format!("LEM, {} elements", side * side));
-        report.lem.push(bench_lem(side, args.quick)?);
+        lem.push(bench_lem(side, args.quick)?);
         bar.inc(1);
     }
+    bar.set_message(format!("fit, {FIT_SAMPLES} samples"));
+    let mut fit = bench_fit(args.quick)?;
+    bar.inc(1);
+    bar.set_message("scan profile, Torso");
+    bench_torso_scans(&mut fit, args.quick);
+    bar.inc(1);
     bar.finish_and_clear();
+    let report = Report {
+        quick: args.quick,
+        deformer,
+        lem,
+        fit,
+    };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -205,6 +246,137 @@ fn bench_lem(side: usize, quick: bool) -> Result<LemFigures> {
     })
 }
 
+/// A deterministic stand-in for Gaussian noise of unit variance (the sum of four uniforms).
+fn noise(seed: &mut u64) -> f64 {
+    let mut uniform = || {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    (uniform() + uniform() + uniform() + uniform()) * 3f64.sqrt()
+}
+
+/// Fitting C-LEM and the continuum model to a noisy synthetic C-LEM profile of 1000 samples.
+fn bench_fit(quick: bool) -> Result<FitFigures> {
+    let truth = ClemProfile::new(0.0008, 0.25, 0.0, 15.0)?;
+    let mut seed = 42;
+    let samples: Vec<ProfileSample> = (0..FIT_SAMPLES)
+        .map(|k| {
+            let r = 15.0 * k as f64 / (FIT_SAMPLES - 1) as f64;
+            ProfileSample {
+                r_mm: r,
+                weight: truth.weight(r) + 0.01 * noise(&mut seed),
+            }
+        })
+        .collect();
+    let reps = if quick { 5 } else { 21 };
+    let mut last = None;
+    let clem = median(reps, |_| {
+        last = Some(fit(&samples, FitModel::Clem, 15.0));
+    });
+    let samples_used = last
+        .take()
+        .context("the C-LEM fit ran")?
+        .context("the benchmark's C-LEM fit")?
+        .samples;
+    let continuum = median(reps, |_| {
+        last = Some(fit(&samples, FitModel::Continuum, 15.0));
+    });
+    last.take()
+        .context("the continuum fit ran")?
+        .context("the benchmark's continuum fit")?;
+    Ok(FitFigures {
+        samples_used,
+        clem_1000_samples_ms: ms(clem),
+        continuum_1000_samples_ms: ms(continuum),
+        torso: None,
+        torso_vertices: None,
+        torso_contact_mm: None,
+        scan_profile_torso_mesh_ms: None,
+        scan_profile_torso_cloud_ms: None,
+        scan_mesh_measurements: None,
+        scan_cloud_measurements: None,
+        torso_skipped: None,
+    })
+}
+
+/// `../shared/data/meshes/Torso.obj` from the current folder, else from the source tree.
+fn torso_path() -> Option<PathBuf> {
+    let rel = Path::new("meshes").join("Torso.obj");
+    [
+        PathBuf::from("../shared/data"),
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
+    ]
+    .into_iter()
+    .map(|dir| dir.join(&rel))
+    .find(|p| p.is_file())
+}
+
+/// The scan-to-profile figures on the Torso, or the reason they are missing.
+fn bench_torso_scans(figures: &mut FitFigures, quick: bool) {
+    let Some(path) = torso_path() else {
+        figures.torso_skipped = Some(
+            "../shared/data/meshes/Torso.obj not found (from the current folder or the source tree)"
+                .to_string(),
+        );
+        return;
+    };
+    figures.torso = Some(path.display().to_string());
+    if let Err(e) = torso_scans(&path, figures, quick) {
+        figures.torso_skipped = Some(format!("{e:#}"));
+    }
+}
+
+/// A vertex of the upper chest front (the Torso faces −y, z is up): of the vertices whose
+/// normal points forward, the one nearest, across the front, to a point below the left
+/// clavicle. Returns it with its outward normal.
+fn chest_vertex(mesh: &TriMesh) -> Option<(DVec3, DVec3)> {
+    let normals = mesh.vertex_normals();
+    let (target_x, target_z) = (60.0, -215.0);
+    mesh.positions()
+        .iter()
+        .zip(&normals)
+        .filter(|(_, n)| n.y < -0.8)
+        .min_by(|(a, _), (b, _)| {
+            let d = |p: &DVec3| (p.x - target_x).hypot(p.z - target_z);
+            d(a).total_cmp(&d(b))
+        })
+        .map(|(p, n)| (*p, *n))
+}
+
+fn torso_scans(path: &Path, figures: &mut FitFigures, quick: bool) -> Result<()> {
+    let torso = clem_io::read_mesh(path)?;
+    let (contact, normal) = chest_vertex(&torso)
+        .with_context(|| format!("{}: no forward-facing chest vertex", path.display()))?;
+    let profile = ClemProfile::new(0.0008, 0.25, 0.0, 15.0)?;
+    let mut deformer = Deformer::new(torso.positions(), profile)?;
+    deformer.apply(contact, contact - TORSO_PRESS_MM * normal);
+    let pressed = torso.with_positions(deformer.positions().to_vec())?;
+    let cloud = ScanSurface::Points(pressed.positions().iter().step_by(2).copied().collect());
+    figures.torso_vertices = Some(torso.vertex_count());
+    figures.torso_contact_mm = Some(contact.to_array());
+    let rest = ScanSurface::Mesh(torso);
+    let pressed = ScanSurface::Mesh(pressed);
+    let options = ScanOptions::default();
+    let reps = if quick { 3 } else { 11 };
+    let time = |pressed: &ScanSurface| -> Result<(f64, usize)> {
+        let mut last = None;
+        let t = median(reps, |_| {
+            last = Some(profile_from_scans(&rest, pressed, contact, &options));
+        });
+        let used = last.context("the scan profile ran")??.used;
+        Ok((ms(t), used))
+    };
+    let (mesh_ms, mesh_used) = time(&pressed).context("Torso, pressed mesh")?;
+    figures.scan_profile_torso_mesh_ms = Some(mesh_ms);
+    figures.scan_mesh_measurements = Some(mesh_used);
+    let (cloud_ms, cloud_used) = time(&cloud).context("Torso, pressed cloud")?;
+    figures.scan_profile_torso_cloud_ms = Some(cloud_ms);
+    figures.scan_cloud_measurements = Some(cloud_used);
+    Ok(())
+}
+
 fn print_report(r: &Report) {
     println!(
         "Deformer (eq. 17, R = 15 mm, planar mesh at {SPACING_MM} mm): indexed update vs brute force"
@@ -227,8 +399,9 @@ fn print_report(r: &Report) {
     println!();
     println!("Discrete LEM on a grid (sparse Cholesky, factor reused) vs refactoring per contact");
     println!(
-        "{:>9} {:>11} {:>13} {:>13} {:>15} {:>12} {:>15} {:>9}",
+        "{:>9} {:>10} {:>11} {:>13} {:>13} {:>15} {:>12} {:>15} {:>9}",
         "elements",
+        "nonzeros",
         "factor ms",
         "refactor ms",
         "contact ms",
@@ -250,5 +423,52 @@ fn print_report(r: &Report) {
             l.refactor_and_solve_ms,
             l.speedup_vs_refactor
         );
+    }
+    let f = &r.fit;
+    println!();
+    println!(
+        "Fitting (Levenberg–Marquardt, several starts) to a noisy C-LEM profile of {} samples, r in 0..15 mm",
+        f.samples_used
+    );
+    println!(
+        "  C-LEM (α, C1, C2)      {:>10.2} ms",
+        f.clem_1000_samples_ms
+    );
+    println!(
+        "  continuum (λ, a)       {:>10.2} ms",
+        f.continuum_1000_samples_ms
+    );
+    match (&f.torso, &f.torso_skipped) {
+        (Some(torso), None) => {
+            let c = f.torso_contact_mm.unwrap_or_default();
+            println!(
+                "Scan pair to profile (radial, 0.5 mm, R = 15 mm) on {torso} ({} vertices), pressed {TORSO_PRESS_MM} mm at ({:.1}, {:.1}, {:.1})",
+                f.torso_vertices.unwrap_or_default(),
+                c[0],
+                c[1],
+                c[2]
+            );
+            let row = |label: &str, t: Option<f64>, used: Option<usize>| {
+                println!(
+                    "  {label:<22} {:>10.2} ms   ({} measurements used)",
+                    t.unwrap_or(f64::NAN),
+                    used.unwrap_or_default()
+                );
+            };
+            row(
+                "pressed mesh",
+                f.scan_profile_torso_mesh_ms,
+                f.scan_mesh_measurements,
+            );
+            row(
+                "pressed cloud (1 in 2)",
+                f.scan_profile_torso_cloud_ms,
+                f.scan_cloud_measurements,
+            );
+        }
+        (_, reason) => println!(
+            "Scan pair to profile on the Torso: skipped: {}",
+            reason.as_deref().unwrap_or("no Torso mesh")
+        ),
     }
 }

@@ -94,16 +94,20 @@ pub struct FitArgs {
 
 /// Runs `clem fit`.
 pub fn run(args: &FitArgs) -> Result<()> {
-    let Measured { raw, source, scan } = measured(args)?;
-    let source = args.source.clone().unwrap_or(source);
-    // Every refusal of the data names where it came from.
-    let samples = normalise(&raw).with_context(|| source.clone())?;
+    let Measured {
+        raw,
+        source: input,
+        scan,
+    } = measured(args)?;
+    // Every refusal of the data names the input files, whatever --source says.
+    let samples = normalise(&raw).with_context(|| input.clone())?;
     let fits = match args.model {
         FitChoice::Clem => fit(&samples, FitModel::Clem, args.radius).map(|f| vec![f]),
         FitChoice::Continuum => fit(&samples, FitModel::Continuum, args.radius).map(|f| vec![f]),
         FitChoice::All => fit_all(&samples, args.radius),
     }
-    .with_context(|| source.clone())?;
+    .with_context(|| input.clone())?;
+    let source = args.source.clone().unwrap_or(input);
     if let Some(path) = &args.plot {
         draw(path, &source, &samples, &fits, args.radius)?;
     }

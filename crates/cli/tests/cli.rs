@@ -537,4 +537,31 @@ fn bench_quick_json_has_every_figure() {
             assert!(row[k].as_f64().is_some(), "lem row lacks {k}: {row}");
         }
     }
+    let fit = v["fit"].as_object().unwrap();
+    for k in ["clem_1000_samples_ms", "continuum_1000_samples_ms"] {
+        assert!(
+            fit[k].as_f64().is_some_and(|t| t > 0.0),
+            "fit lacks {k}: {fit:?}"
+        );
+    }
+    assert_eq!(fit["samples_used"], 1000);
+    // The scan figures need the Torso mesh: null (with the reason) only when it is absent.
+    let torso = shared("meshes/Torso.obj").is_some();
+    for k in ["scan_profile_torso_mesh_ms", "scan_profile_torso_cloud_ms"] {
+        let figure = fit
+            .get(k)
+            .unwrap_or_else(|| panic!("fit lacks {k}: {fit:?}"));
+        if torso {
+            assert!(figure.as_f64().is_some_and(|t| t > 0.0), "{k}: {fit:?}");
+        } else {
+            assert!(figure.is_null(), "{k}: {fit:?}");
+        }
+    }
+    if torso {
+        assert!(fit["torso_skipped"].is_null(), "{fit:?}");
+        assert!(fit["scan_mesh_measurements"].as_u64().unwrap() > 1000);
+        assert!(fit["scan_cloud_measurements"].as_u64().unwrap() > 1000);
+    } else {
+        assert!(fit["torso_skipped"].as_str().unwrap().contains("Torso.obj"));
+    }
 }

@@ -53,7 +53,14 @@ pub(crate) fn write_atomically(
         .write(true)
         .create_new(true)
         .open(&temp)
-        .map_err(|e| IoError::write(path, e))?;
+        .map_err(|e| {
+            if e.kind() == io::ErrorKind::NotFound && !folder.is_dir() {
+                let missing = format!("the folder {} does not exist", folder.display());
+                IoError::write(path, io::Error::other(missing))
+            } else {
+                IoError::write(path, e)
+            }
+        })?;
     let result = (|| {
         let mut out = BufWriter::new(file);
         fill(&mut out)?;
@@ -113,7 +120,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            msg.starts_with("cannot write ") && msg.contains("out.txt"),
+            msg.starts_with("cannot write ")
+                && msg.contains("out.txt")
+                && msg.contains("the folder")
+                && msg.contains("does not exist"),
             "{msg}"
         );
 

@@ -10,8 +10,14 @@ use std::path::Path;
 /// that is not a finite number (naming its line), a negative radius, and files with fewer
 /// than two samples.
 pub fn read_profile_csv(path: &Path) -> Result<Vec<(f64, f64)>, IoError> {
-    let (file, _) = open_regular(path)?;
+    let (file, len) = open_regular(path)?;
     let bad = |reason: String| IoError::parse(path, "profile CSV", reason);
+    if len == 0 {
+        return Err(bad(
+            "the file is empty; expected a header r_mm,displacement_mm and one sample per row"
+                .to_string(),
+        ));
+    }
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
@@ -85,7 +91,7 @@ mod tests {
     fn refuses_bad_files() {
         let dir = tempfile::tempdir().unwrap();
         let cases = [
-            ("empty.csv", "", "header"),
+            ("empty.csv", "", "the file is empty"),
             ("header_only.csv", "r_mm,displacement_mm\n", "0 samples"),
             ("one.csv", "r_mm,displacement_mm\n0,1\n", "1 sample;"),
             ("nocol.csv", "r_mm,disp\n0,1\n1,2\n", "displacement_mm"),

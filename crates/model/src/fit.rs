@@ -322,26 +322,46 @@ struct ContinuumProblem {
     y: DVector<f64>,
     /// `(ln λ, ln a)`.
     p: OVector<f64, U2>,
+    /// `w`, `∂w/∂ln λ`, `∂w/∂ln a` at every sample for `p`, computed once per parameter set
+    /// (the Bessel functions dominate the cost).
+    w: DVector<f64>,
+    jacobian: OMatrix<f64, Dyn, U2>,
 }
 
 impl ContinuumProblem {
-    /// `(w, ∂w/∂ln λ, ∂w/∂ln a)` at radius r.
-    fn eval(&self, r: f64) -> (f64, f64, f64) {
+    fn new(r: DVector<f64>, y: DVector<f64>) -> Self {
+        let n = r.len();
+        Self {
+            r,
+            y,
+            p: OVector::<f64, U2>::zeros(),
+            w: DVector::zeros(n),
+            jacobian: OMatrix::<f64, Dyn, U2>::zeros(n),
+        }
+    }
+
+    /// Evaluates the profile and its derivatives at every sample for the current `p`.
+    fn update(&mut self) {
         let (lambda, a) = (self.p[0].exp(), self.p[1].exp());
-        if r <= a {
-            return (1.0, 0.0, 0.0);
+        let xa = a / lambda;
+        let (k0a, k1a) = (puruspe::Kn(0, xa), puruspe::Kn(1, xa));
+        for (i, &r) in self.r.iter().enumerate() {
+            let (w, dl, da) = if r <= a {
+                (1.0, 0.0, 0.0)
+            } else if !(k0a.is_finite() && k0a > 0.0) {
+                (0.0, 0.0, 0.0)
+            } else {
+                let xr = r / lambda;
+                let (k0r, k1r) = (puruspe::Kn(0, xr), puruspe::Kn(1, xr));
+                let w = k0r / k0a;
+                // dK0(x)/dx = −K1(x); x = r/λ, so ∂x/∂ln λ = −x and ∂(a/λ)/∂ln a = a/λ.
+                let dl = (k1r * xr * k0a - k0r * k1a * xa) / (k0a * k0a);
+                (w, dl, w * k1a * xa / k0a)
+            };
+            self.w[i] = w;
+            self.jacobian[(i, 0)] = dl;
+            self.jacobian[(i, 1)] = da;
         }
-        let (xr, xa) = (r / lambda, a / lambda);
-        let (k0r, k0a) = (puruspe::Kn(0, xr), puruspe::Kn(0, xa));
-        if !(k0a.is_finite() && k0a > 0.0) {
-            return (0.0, 0.0, 0.0);
-        }
-        let (k1r, k1a) = (puruspe::Kn(1, xr), puruspe::Kn(1, xa));
-        let w = k0r / k0a;
-        // dK0(x)/dx = −K1(x); x = r/λ, so ∂x/∂ln λ = −x and ∂(a/λ)/∂ln a = a/λ.
-        let dw_dlnl = (k1r * xr * k0a - k0r * k1a * xa) / (k0a * k0a);
-        let dw_dlna = w * k1a * xa / k0a;
-        (w, dw_dlnl, dw_dlna)
     }
 }
 
@@ -353,6 +373,7 @@ impl LeastSquaresProblem<f64, Dyn, U2> for ContinuumProblem {
     fn set_params(&mut self, x: &OVector<f64, U2>) {
         // Keep λ and a within a physically meaningful range (1 µm .. 10 m) while exploring.
         self.p = x.map(|v| v.clamp(-7.0, 9.2));
+        self.update();
     }
 
     fn params(&self) -> OVector<f64, U2> {
@@ -360,30 +381,21 @@ impl LeastSquaresProblem<f64, Dyn, U2> for ContinuumProblem {
     }
 
     fn residuals(&self) -> Option<OVector<f64, Dyn>> {
-        Some(DVector::from_fn(self.r.len(), |i, _| {
-            self.eval(self.r[i]).0 - self.y[i]
-        }))
+        Some(&self.w - &self.y)
     }
 
     fn jacobian(&self) -> Option<OMatrix<f64, Dyn, U2>> {
-        let mut j = OMatrix::<f64, Dyn, U2>::zeros(self.r.len());
-        for (i, &r) in self.r.iter().enumerate() {
-            let (_, dl, da) = self.eval(r);
-            j[(i, 0)] = dl;
-            j[(i, 1)] = da;
-        }
-        Some(j)
+        Some(self.jacobian.clone())
     }
 }
 
 fn fit_continuum(r: DVector<f64>, y: DVector<f64>, radius_mm: f64) -> Result<FitResult, FitError> {
-    let mut starts = Vec::new();
-    for lambda in [1.0f64, 3.0, 10.0] {
-        for a in [0.1f64, 1.0] {
-            starts.push(OVector::<f64, U2>::new(lambda.ln(), a.ln()));
-        }
-    }
-    let mut problem = ContinuumProblem { r, y, p: starts[0] };
+    // Decay lengths from a needle's to a finger's scale; a narrow and a wide contact.
+    let starts: Vec<OVector<f64, U2>> = [(1.0f64, 0.2f64), (4.0, 0.2), (12.0, 0.2), (4.0, 2.0)]
+        .iter()
+        .map(|&(lambda, a)| OVector::<f64, U2>::new(lambda.ln(), a.ln()))
+        .collect();
+    let mut problem = ContinuumProblem::new(r, y);
     let best = best_of(&mut problem, &starts);
     problem.set_params(&best);
     let (lambda, a) = (problem.p[0].exp(), problem.p[1].exp());

@@ -53,3 +53,19 @@ pub enum GeomError {
     #[error("could not index the mesh for ray casts: {0}")]
     RayIndex(String),
 }
+
+/// Checks that a point set can be indexed by `u32` and that every coordinate is finite.
+pub(crate) fn check_points(points: &[glam::DVec3]) -> Result<(), GeomError> {
+    if u32::try_from(points.len()).is_err() {
+        return Err(GeomError::TooManyVertices(points.len()));
+    }
+    match points.iter().enumerate().find(|(_, p)| !p.is_finite()) {
+        Some((vertex, p)) => Err(GeomError::NonFinite {
+            vertex,
+            x: p.x,
+            y: p.y,
+            z: p.z,
+        }),
+        None => Ok(()),
+    }
+}

@@ -33,17 +33,7 @@ impl SpatialGrid {
                 value: cell_mm,
             });
         }
-        if u32::try_from(points.len()).is_err() {
-            return Err(GeomError::TooManyVertices(points.len()));
-        }
-        if let Some((vertex, p)) = points.iter().enumerate().find(|(_, p)| !p.is_finite()) {
-            return Err(GeomError::NonFinite {
-                vertex,
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
-        }
+        crate::error::check_points(points)?;
         let mut keyed: Vec<([i32; 3], u32)> = points
             .iter()
             .enumerate()

@@ -52,17 +52,7 @@ impl Adjacency {
 impl TriMesh {
     /// Builds a mesh, checking that coordinates are finite and indices in range.
     pub fn new(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Result<Self, GeomError> {
-        if u32::try_from(positions.len()).is_err() {
-            return Err(GeomError::TooManyVertices(positions.len()));
-        }
-        if let Some((vertex, p)) = positions.iter().enumerate().find(|(_, p)| !p.is_finite()) {
-            return Err(GeomError::NonFinite {
-                vertex,
-                x: p.x,
-                y: p.y,
-                z: p.z,
-            });
-        }
+        crate::error::check_points(&positions)?;
         for (triangle, t) in triangles.iter().enumerate() {
             if let Some(&vertex) = t.iter().find(|&&v| v as usize >= positions.len()) {
                 return Err(GeomError::IndexOutOfRange {

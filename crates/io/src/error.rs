@@ -1,6 +1,6 @@
 //! The one error type of `clem-io`.
 
-use clem_geom::GeomError;
+use clem_geom::{GeomError, VolumeError};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -94,6 +94,79 @@ pub enum IoError {
         /// The names of the sets the file holds, sorted.
         available: Vec<String>,
     },
+    /// A folder holds no DICOM file (files without the DICOM preamble are skipped).
+    #[error("{} holds no DICOM files ({skipped} other files skipped)", .path.display())]
+    NoDicom {
+        /// The folder.
+        path: PathBuf,
+        /// How many files were not DICOM.
+        skipped: usize,
+    },
+    /// A DICOM series was asked for that the folder does not hold, or none was named and the
+    /// folder holds several. The caller can offer `available` (one line per series) to the user.
+    #[error("{}", no_such_series_message(.path, .requested.as_deref(), .available))]
+    NoSuchSeries {
+        /// The folder.
+        path: PathBuf,
+        /// The SeriesInstanceUID asked for; `None` when none was given and there are several.
+        requested: Option<String>,
+        /// The series the folder holds, each as `UID ("description", MODALITY, N slices)`.
+        available: Vec<String>,
+    },
+    /// The slices of a DICOM series do not make one volume: different orientations or sizes,
+    /// two slices at one position, a single slice, or a missing attribute.
+    #[error("{}: {reason}", .path.display())]
+    Series {
+        /// The folder (or the offending slice file).
+        path: PathBuf,
+        /// What is wrong, on one line.
+        reason: String,
+    },
+    /// The pixel data is stored in a transfer syntax that this build cannot decode.
+    #[error("{}: cannot decode pixel data stored as {syntax}: {reason}", .path.display())]
+    UnsupportedTransferSyntax {
+        /// The file.
+        path: PathBuf,
+        /// The transfer syntax, by name and UID.
+        syntax: String,
+        /// The decoder's reason.
+        reason: String,
+    },
+    /// A header declares a volume larger than the file can hold or than the reader accepts.
+    /// Nothing was allocated for it.
+    #[error("{}: {reason}", .path.display())]
+    TooLarge {
+        /// The file.
+        path: PathBuf,
+        /// What was declared and what the limit is.
+        reason: String,
+    },
+    /// The file parsed, but its geometry makes no valid volume (zero spacing, a non-finite
+    /// or non-orthonormal orientation).
+    #[error("{}: {source}", .path.display())]
+    InvalidVolume {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong with the volume.
+        source: VolumeError,
+    },
+}
+
+/// The message of [`IoError::NoSuchSeries`].
+fn no_such_series_message(path: &Path, requested: Option<&str>, available: &[String]) -> String {
+    let list = available.join("; ");
+    match requested {
+        Some(uid) => format!(
+            "{} has no DICOM series with SeriesInstanceUID {}; its series: {list}",
+            path.display(),
+            uid.escape_debug()
+        ),
+        None => format!(
+            "{} holds {} DICOM series ({list}); choose one by its SeriesInstanceUID",
+            path.display(),
+            available.len()
+        ),
+    }
 }
 
 /// The message of [`IoError::NoSuchSet`].
@@ -134,7 +207,13 @@ impl IoError {
             | Self::Write { path, .. }
             | Self::Unrepresentable { path, .. }
             | Self::Params { path, .. }
-            | Self::NoSuchSet { path, .. } => path,
+            | Self::NoSuchSet { path, .. }
+            | Self::NoDicom { path, .. }
+            | Self::NoSuchSeries { path, .. }
+            | Self::Series { path, .. }
+            | Self::UnsupportedTransferSyntax { path, .. }
+            | Self::TooLarge { path, .. }
+            | Self::InvalidVolume { path, .. } => path,
         }
     }
 
@@ -167,6 +246,14 @@ impl IoError {
         }
     }
 
+    /// A series error whose reason is squeezed onto one line of bounded length.
+    pub(crate) fn series(path: &Path, reason: impl AsRef<str>) -> Self {
+        Self::Series {
+            path: path.to_path_buf(),
+            reason: one_line(reason.as_ref()),
+        }
+    }
+
     /// A parse error whose reason is squeezed onto one line of bounded length.
     pub(crate) fn parse(path: &Path, format: &'static str, reason: impl AsRef<str>) -> Self {
         Self::Parse {
@@ -181,7 +268,7 @@ impl IoError {
 const MAX_REASON_CHARS: usize = 300;
 
 /// Collapses runs of whitespace (newlines, tabs) to single spaces and cuts the text short.
-fn one_line(text: &str) -> String {
+pub(crate) fn one_line(text: &str) -> String {
     let mut out = String::with_capacity(text.len().min(MAX_REASON_CHARS + 3));
     for (i, word) in text.split_whitespace().enumerate() {
         if i > 0 {

@@ -1,0 +1,9 @@
+//! CT to tissues for clem. For now: [`marching_cubes`], a parallel, topologically consistent
+//! marching cubes on a [`Volume`](clem_geom::Volume) that yields an indexed [`TriMesh`]
+//! (`clem_geom::TriMesh`) in world coordinates (patient frame, mm).
+
+mod error;
+mod marching_cubes;
+
+pub use error::AnatomyError;
+pub use marching_cubes::marching_cubes;

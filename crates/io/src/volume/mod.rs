@@ -1,0 +1,16 @@
+//! CT volumes: DICOM series ([`read_dicom_series`], [`list_dicom_series`]) and NIfTI files
+//! ([`read_nifti`]), both into a [`clem_geom::Volume`] in the patient frame (LPS, mm).
+//!
+//! Geometry convention (that of [`clem_geom::Volume`]): `origin_mm` is the centre of voxel
+//! `(0, 0, 0)` and the columns of `direction` are the world directions of the `i`, `j`, `k`
+//! axes; samples are stored x (`i`) fastest.
+
+mod dicom;
+mod nifti;
+
+pub use dicom::{CtVolume, FILL_HU, SeriesInfo, list_dicom_series, read_dicom_series};
+pub use nifti::read_nifti;
+
+/// The most voxels a reader accepts: 2²⁹ (2 GiB of `f32`). A header declaring more is refused
+/// before anything is allocated for it.
+pub const MAX_VOXELS: usize = 1 << 29;

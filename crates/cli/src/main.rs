@@ -5,6 +5,7 @@ mod bench;
 mod deform_cmd;
 mod fit_cmd;
 mod lem_cmd;
+mod mesh_cmd;
 mod model_args;
 mod parse;
 mod plot;
@@ -31,6 +32,8 @@ enum Command {
     Deform(deform_cmd::DeformArgs),
     /// Fit deformation parameters to a measured profile (CSV) or to two scans (rest, pressed).
     Fit(fit_cmd::FitArgs),
+    /// Extract an isosurface (e.g. the skin at −300 HU) from a CT as a mesh file.
+    Mesh(mesh_cmd::MeshArgs),
     /// Measure the headline speed figures, each beside its baseline.
     Bench(bench::BenchArgs),
 }
@@ -49,6 +52,7 @@ fn main() -> ExitCode {
         Some(Command::Lem(a)) => lem_cmd::run(&a),
         Some(Command::Deform(a)) => deform_cmd::run(&a),
         Some(Command::Fit(a)) => fit_cmd::run(&a),
+        Some(Command::Mesh(a)) => mesh_cmd::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
     };
     match result {
@@ -117,6 +121,7 @@ The trainer window is not built yet; these commands are available now:
   clem lem       solve the discrete Long Element Method on a grid or a mesh
   clem deform    deform a mesh (OBJ, PLY, STL) around a contact by eq. 17
   clem fit       fit C-LEM or continuum parameters to a measured profile or two scans
+  clem mesh      an isosurface of a CT (DICOM folder or NIfTI) as a mesh, by marching cubes
   clem bench     measure the deformer and the LEM solver against their baselines
 
 Run `clem <command> --help` for the options of each.",

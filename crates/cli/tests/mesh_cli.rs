@@ -1,0 +1,139 @@
+//! `clem mesh` on the real CT data, and its error paths.
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn clem(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_clem"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn shared(rel: &str) -> Option<PathBuf> {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../../shared/data")
+        .join(rel);
+    if p.exists() {
+        Some(p)
+    } else {
+        println!("skipping: {} not found", p.display());
+        None
+    }
+}
+
+#[test]
+fn head_ct_skin_surface() {
+    let Some(ct) = shared("ct/headsq/headsq.nii.gz") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("skin.obj");
+    // The skin of this head CT is at about 500 in its own units.
+    let (code, stdout, stderr) = clem(&[
+        "mesh",
+        "--ct",
+        ct.to_str().unwrap(),
+        "--iso",
+        "500",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(v["dims"], serde_json::json!([64, 64, 93]));
+    let mesh = clem_io::read_mesh(&out).unwrap();
+    assert_eq!(mesh.vertex_count() as u64, v["vertices"].as_u64().unwrap());
+    // A head of about 200 mm × 200 mm × 140 mm: its skin is tens of thousands of mm².
+    let area = v["area_mm2"].as_f64().unwrap();
+    assert!((5e4..2e5).contains(&area), "area {area}");
+}
+
+#[test]
+fn mesh_errors_are_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("o.ply");
+    let o = out.to_str().unwrap();
+    let empty = dir.path().join("empty");
+    std::fs::create_dir(&empty).unwrap();
+    let junk = dir.path().join("junk.nii");
+    std::fs::write(&junk, b"not a nifti file").unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec![
+                "mesh",
+                "--ct",
+                "/no/such/ct.nii.gz",
+                "--iso",
+                "0",
+                "--out",
+                o,
+            ],
+            "/no/such/ct.nii.gz",
+        ),
+        (
+            vec![
+                "mesh",
+                "--ct",
+                empty.to_str().unwrap(),
+                "--iso",
+                "0",
+                "--out",
+                o,
+            ],
+            "empty",
+        ),
+        (
+            vec![
+                "mesh",
+                "--ct",
+                junk.to_str().unwrap(),
+                "--iso",
+                "0",
+                "--out",
+                o,
+            ],
+            "junk.nii",
+        ),
+        (
+            vec![
+                "mesh",
+                "--ct",
+                junk.to_str().unwrap(),
+                "--iso",
+                "nan",
+                "--out",
+                o,
+            ],
+            "nan",
+        ),
+        (
+            vec![
+                "mesh",
+                "--ct",
+                junk.to_str().unwrap(),
+                "--iso",
+                "0",
+                "--out",
+                "x.vtk",
+            ],
+            "x.vtk",
+        ),
+    ];
+    for (args, needle) in cases {
+        let (code, _, stderr) = clem(&args);
+        assert_ne!(code, 0, "{args:?}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {stderr:?}");
+        assert!(lines[0].contains(needle), "{args:?}: {}", lines[0]);
+    }
+    assert!(!out.exists());
+}

@@ -27,4 +27,7 @@ pub enum AnatomyError {
     /// The resulting mesh could not be built (e.g. more vertices than `u32` indices reach).
     #[error("could not build the mesh: {0}")]
     Mesh(#[from] clem_geom::GeomError),
+    /// An option is out of its documented range (the message names it and its range).
+    #[error("{0}")]
+    BadOption(String),
 }

@@ -8,6 +8,7 @@ mod lem_cmd;
 mod mesh_cmd;
 mod model_args;
 mod parse;
+mod phantom_cmd;
 mod plot;
 mod profile_cmd;
 
@@ -36,6 +37,8 @@ enum Command {
     Mesh(mesh_cmd::MeshArgs),
     /// Measure the headline speed figures, each beside its baseline.
     Bench(bench::BenchArgs),
+    /// Write the synthetic CT phantom of the right upper chest (and its label map) as NIfTI.
+    Phantom(phantom_cmd::PhantomArgs),
 }
 
 fn main() -> ExitCode {
@@ -54,6 +57,7 @@ fn main() -> ExitCode {
         Some(Command::Fit(a)) => fit_cmd::run(&a),
         Some(Command::Mesh(a)) => mesh_cmd::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
+        Some(Command::Phantom(a)) => phantom_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -123,6 +127,7 @@ The trainer window is not built yet; these commands are available now:
   clem fit       fit C-LEM or continuum parameters to a measured profile or two scans
   clem mesh      an isosurface of a CT (DICOM folder or NIfTI) as a mesh, by marching cubes
   clem bench     measure the deformer and the LEM solver against their baselines
+  clem phantom   write the synthetic CT phantom of the right upper chest (NIfTI) and its labels
 
 Run `clem <command> --help` for the options of each.",
         env!("CARGO_PKG_VERSION")

@@ -29,3 +29,4 @@ pub use profile_csv::read_profile_csv;
 pub use volume::{
     CtVolume, FILL_HU, MAX_VOXELS, SeriesInfo, list_dicom_series, read_dicom_series, read_nifti,
 };
+pub use volume::{write_nifti_f32, write_nifti_u8};

@@ -1,5 +1,6 @@
 //! CT volumes: DICOM series ([`read_dicom_series`], [`list_dicom_series`]) and NIfTI files
-//! ([`read_nifti`]), both into a [`clem_geom::Volume`] in the patient frame (LPS, mm).
+//! ([`read_nifti`]), both into a [`clem_geom::Volume`] in the patient frame (LPS, mm); and
+//! NIfTI writing ([`write_nifti_f32`], [`write_nifti_u8`]).
 //!
 //! Geometry convention (that of [`clem_geom::Volume`]): `origin_mm` is the centre of voxel
 //! `(0, 0, 0)` and the columns of `direction` are the world directions of the `i`, `j`, `k`
@@ -7,9 +8,11 @@
 
 mod dicom;
 mod nifti;
+mod nifti_write;
 
 pub use dicom::{CtVolume, FILL_HU, SeriesInfo, list_dicom_series, read_dicom_series};
 pub use nifti::read_nifti;
+pub use nifti_write::{write_nifti_f32, write_nifti_u8};
 
 /// The most voxels a reader accepts: 2²⁹ (2 GiB of `f32`). A header declaring more is refused
 /// before anything is allocated for it.

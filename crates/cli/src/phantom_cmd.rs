@@ -1,0 +1,87 @@
+//! `clem phantom`: the built-in synthetic CT of the right upper chest, written as NIfTI.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use clem_anatomy::phantom::LABEL_NAMES;
+use clem_anatomy::{PhantomOptions, thorax_phantom};
+use clem_io::{write_nifti_f32, write_nifti_u8};
+use std::path::PathBuf;
+
+/// Arguments of `clem phantom`.
+#[derive(Debug, Args)]
+pub struct PhantomArgs {
+    /// The CT (HU, FLOAT32) to write: `.nii` or `.nii.gz`.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also write the ground-truth label map (UINT8): `.nii` or `.nii.gz`.
+    #[arg(long)]
+    labels: Option<PathBuf>,
+    /// Voxel size (isotropic), mm: 0.4 to 5.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    voxel: f64,
+    /// Standard deviation of the image noise, HU (0 for none).
+    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
+    noise: f64,
+    /// Blood without contrast (40 HU) instead of the venous phase (vein 160, artery 150 HU).
+    #[arg(long)]
+    no_contrast: bool,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs `clem phantom`.
+pub fn run(args: &PhantomArgs) -> Result<()> {
+    let options = PhantomOptions {
+        voxel_mm: args.voxel,
+        noise_hu: args.noise,
+        contrast: !args.no_contrast,
+        ..PhantomOptions::default()
+    };
+    let phantom = thorax_phantom(&options).context("cannot build the phantom")?;
+    write_nifti_f32(&args.out, &phantom.ct)?;
+    if let Some(labels) = &args.labels {
+        write_nifti_u8(labels, &phantom.labels)?;
+    }
+    let ct = &phantom.ct;
+    if args.json {
+        let landmarks: serde_json::Map<String, serde_json::Value> = phantom
+            .landmarks
+            .iter()
+            .map(|(n, p)| (n.clone(), serde_json::json!([p.x, p.y, p.z])))
+            .collect();
+        let labels: serde_json::Map<String, serde_json::Value> = LABEL_NAMES
+            .iter()
+            .map(|(v, n)| ((*n).to_owned(), serde_json::json!(v)))
+            .collect();
+        println!(
+            "{}",
+            serde_json::json!({
+                "dims": ct.dims(),
+                "spacing_mm": ct.spacing_mm(),
+                "origin_mm": ct.origin_mm().to_array(),
+                "frame": "LPS",
+                "contrast": options.contrast,
+                "out": args.out.display().to_string(),
+                "labels": args.labels.as_ref().map(|p| p.display().to_string()),
+                "label_values": labels,
+                "landmarks": landmarks,
+            })
+        );
+    } else {
+        let [nx, ny, nz] = ct.dims();
+        println!(
+            "wrote {} ({nx}×{ny}×{nz} voxels of {} mm, LPS){}",
+            args.out.display(),
+            options.voxel_mm,
+            args.labels
+                .as_ref()
+                .map(|p| format!(" and labels {}", p.display()))
+                .unwrap_or_default()
+        );
+        for (name, p) in &phantom.landmarks {
+            println!("  {name:15} ({:.1}, {:.1}, {:.1}) mm", p.x, p.y, p.z);
+        }
+    }
+    Ok(())
+}

@@ -64,8 +64,8 @@ pub trait Profile {
     /// displacement that a point there follows. Zero for `r_mm > radius_mm()`.
     fn weight(&self, r_mm: f64) -> f64;
 
-    /// The weights at many radii at once (`out[k] = weight(r_mm[k])`, bit for bit); profiles
-    /// override it with a loop that vectorises.
+    /// The weights at many radii at once (`out[k] = weight(r_mm[k])`, bit for bit). With an
+    /// inlinable, branch-free `weight` (as C-LEM's) this loop vectorises.
     fn weights(&self, r_mm: &[f64], out: &mut [f64]) {
         for (o, &r) in out.iter_mut().zip(r_mm) {
             *o = self.weight(r);
@@ -199,12 +199,6 @@ impl Profile for ClemProfile {
             w
         } else {
             0.0
-        }
-    }
-
-    fn weights(&self, r_mm: &[f64], out: &mut [f64]) {
-        for (o, &r) in out.iter_mut().zip(r_mm) {
-            *o = self.weight(r);
         }
     }
 

@@ -79,12 +79,27 @@ struct FitFigures {
     torso_skipped: Option<String>,
 }
 
+/// Marching cubes on the POPI thorax CT at −300 HU (the skin against air).
+#[derive(Debug, Default, Serialize)]
+struct MeshFigures {
+    ct: Option<String>,
+    read_ms: Option<f64>,
+    marching_cubes_ms: Option<f64>,
+    marching_cubes_one_thread_ms: Option<f64>,
+    threads: usize,
+    megavoxels_per_s: Option<f64>,
+    triangles: Option<usize>,
+    /// Why the figures are missing, when they are.
+    skipped: Option<String>,
+}
+
 #[derive(Debug, Serialize)]
 struct Report {
     quick: bool,
     deformer: Vec<DeformerFigures>,
     lem: Vec<LemFigures>,
     fit: FitFigures,
+    mesh: MeshFigures,
 }
 
 /// Median wall time of `reps` runs of `f` (after one warm-up run).
@@ -117,7 +132,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         &[100, 200, 300]
     };
-    let bar = ProgressBar::new((sides.len() + grids.len() + 2) as u64);
+    let bar = ProgressBar::new((sides.len() + grids.len() + 3) as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} [{elapsed}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -140,12 +155,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     bar.set_message("scan profile, Torso");
     bench_torso_scans(&mut fit, args.quick);
     bar.inc(1);
+    bar.set_message("marching cubes, POPI thorax");
+    let mesh = bench_mesh(args.quick);
+    bar.inc(1);
     bar.finish_and_clear();
     let report = Report {
         quick: args.quick,
         deformer,
         lem,
         fit,
+        mesh,
     };
     if args.json {
         println!("{}", serde_json::to_string(&report)?);
@@ -303,14 +322,58 @@ fn bench_fit(quick: bool) -> Result<FitFigures> {
 
 /// `../shared/data/meshes/Torso.obj` from the current folder, else from the source tree.
 fn torso_path() -> Option<PathBuf> {
-    let rel = Path::new("meshes").join("Torso.obj");
+    shared_data(&Path::new("meshes").join("Torso.obj"))
+}
+
+/// `rel` under `../shared/data` from the current folder, else from the source tree.
+fn shared_data(rel: &Path) -> Option<PathBuf> {
     [
         PathBuf::from("../shared/data"),
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../../shared/data"),
     ]
     .into_iter()
-    .map(|dir| dir.join(&rel))
-    .find(|p| p.is_file())
+    .map(|dir| dir.join(rel))
+    .find(|p| p.exists())
+}
+
+/// POPI at −300 HU: the default thread pool against one thread, in the same run.
+fn bench_mesh(quick: bool) -> MeshFigures {
+    let mut figures = MeshFigures {
+        threads: rayon::current_num_threads(),
+        ..MeshFigures::default()
+    };
+    let Some(folder) = shared_data(Path::new("ct/popi-thorax-00")) else {
+        figures.skipped = Some("../shared/data/ct/popi-thorax-00 not found".into());
+        return figures;
+    };
+    if let Err(e) = mesh_figures(&folder, &mut figures, quick) {
+        figures.skipped = Some(format!("{e:#}"));
+    }
+    figures
+}
+
+fn mesh_figures(folder: &Path, figures: &mut MeshFigures, quick: bool) -> Result<()> {
+    figures.ct = Some(folder.display().to_string());
+    let t = Instant::now();
+    let ct = clem_io::read_dicom_series(folder, None)?;
+    figures.read_ms = Some(ms(t.elapsed()));
+    let reps = if quick { 3 } else { 7 };
+    let mut result = Ok(0);
+    let parallel = median(reps, |_| {
+        result = clem_anatomy::marching_cubes(&ct.volume, -300.0).map(|m| m.triangle_count());
+    });
+    figures.triangles = Some(result.clone()?);
+    let one = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
+    let single = median(reps, |_| {
+        one.install(|| {
+            result = clem_anatomy::marching_cubes(&ct.volume, -300.0).map(|m| m.triangle_count());
+        });
+    });
+    result?;
+    figures.marching_cubes_ms = Some(ms(parallel));
+    figures.marching_cubes_one_thread_ms = Some(ms(single));
+    figures.megavoxels_per_s = Some(ct.volume.len() as f64 / parallel.as_secs_f64() / 1e6);
+    Ok(())
 }
 
 /// The scan-to-profile figures on the Torso, or the reason they are missing.
@@ -469,6 +532,27 @@ fn print_report(r: &Report) {
         (_, reason) => println!(
             "Scan pair to profile on the Torso: skipped: {}",
             reason.as_deref().unwrap_or("no Torso mesh")
+        ),
+    }
+    let m = &r.mesh;
+    match (m.marching_cubes_ms, &m.skipped) {
+        (Some(t), None) => {
+            println!();
+            println!(
+                "Marching cubes, POPI thorax 512×512×141 at −300 HU ({} triangles; read {:.0} ms)",
+                m.triangles.unwrap_or_default(),
+                m.read_ms.unwrap_or(f64::NAN)
+            );
+            println!(
+                "  {} threads {t:>8.1} ms ({:.0} Mvoxel/s), 1 thread {:>8.1} ms",
+                m.threads,
+                m.megavoxels_per_s.unwrap_or(f64::NAN),
+                m.marching_cubes_one_thread_ms.unwrap_or(f64::NAN)
+            );
+        }
+        (_, reason) => println!(
+            "Marching cubes on POPI: skipped: {}",
+            reason.as_deref().unwrap_or("unknown")
         ),
     }
 }

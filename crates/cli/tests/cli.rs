@@ -2,69 +2,11 @@
 //! non-zero exit, no panic).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::{clem, fails, json, shared};
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn clem(args: &[&str]) -> Run {
-    let out = Command::new(env!("CARGO_BIN_EXE_clem"))
-        .args(args)
-        .output()
-        .expect("clem runs");
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// Asserts a failed run: non-zero exit, exactly one line on stderr containing every needle,
-/// and no panic.
-fn fails(args: &[&str], needles: &[&str]) {
-    let r = clem(args);
-    assert_ne!(r.code, 0, "{args:?} should fail; stdout: {}", r.stdout);
-    assert!(
-        !r.stderr.contains("panicked"),
-        "{args:?} panicked: {}",
-        r.stderr
-    );
-    let lines: Vec<&str> = r.stderr.lines().collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "{args:?}: expected one line on stderr, got {:?}",
-        r.stderr
-    );
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "{args:?}: '{}' does not mention '{n}'",
-            lines[0]
-        );
-    }
-}
-
-fn json(r: &Run) -> serde_json::Value {
-    assert_eq!(r.code, 0, "stderr: {}", r.stderr);
-    serde_json::from_str(r.stdout.trim()).expect("one JSON object on stdout")
-}
-
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!("skipping: {} not found", p.display());
-        None
-    }
-}
 
 /// A 3 × 3-vertex square patch (8 triangles) as OBJ, 2 mm spacing.
 fn write_patch(dir: &Path) -> PathBuf {

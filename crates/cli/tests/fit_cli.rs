@@ -4,62 +4,15 @@
 //! stderr naming the input and what is wrong, a non-zero exit and no panic.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::{clem, fails, json};
+
 use clem_geom::{DVec3, TriMesh};
 use clem_io::{MeshFormat, write_mesh};
 use clem_model::{ClemProfile, ContinuumProfile, Deformer, Profile};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
-
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn clem(args: &[&str]) -> Run {
-    let out = Command::new(env!("CARGO_BIN_EXE_clem"))
-        .args(args)
-        .output()
-        .expect("clem runs");
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
-
-/// Asserts a failed run: non-zero exit, exactly one line on stderr containing every needle,
-/// and no panic. Returns the line.
-fn fails(args: &[&str], needles: &[&str]) -> String {
-    let r = clem(args);
-    assert_ne!(r.code, 0, "{args:?} should fail; stdout: {}", r.stdout);
-    assert!(
-        !r.stderr.contains("panicked"),
-        "{args:?} panicked: {}",
-        r.stderr
-    );
-    let lines: Vec<&str> = r.stderr.lines().collect();
-    assert_eq!(
-        lines.len(),
-        1,
-        "{args:?}: expected one line on stderr, got {:?}",
-        r.stderr
-    );
-    for n in needles {
-        assert!(
-            lines[0].contains(n),
-            "{args:?}: '{}' does not mention '{n}'",
-            lines[0]
-        );
-    }
-    lines[0].to_string()
-}
-
-fn json(r: &Run) -> Value {
-    assert_eq!(r.code, 0, "stderr: {}", r.stderr);
-    serde_json::from_str(r.stdout.trim()).expect("one JSON object on stdout")
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

@@ -1,32 +1,9 @@
 //! `clem mesh` on the real CT data, and its error paths.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn clem(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_clem"))
-        .args(args)
-        .output()
-        .unwrap();
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn shared(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!("skipping: {} not found", p.display());
-        None
-    }
-}
+use common::{clem, fails, shared};
 
 #[test]
 fn head_ct_skin_surface() {
@@ -36,7 +13,7 @@ fn head_ct_skin_surface() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("skin.obj");
     // The skin of this head CT is at about 500 in its own units.
-    let (code, stdout, stderr) = clem(&[
+    let r = clem(&[
         "mesh",
         "--ct",
         ct.to_str().unwrap(),
@@ -46,8 +23,8 @@ fn head_ct_skin_surface() {
         out.to_str().unwrap(),
         "--json",
     ]);
-    assert_eq!(code, 0, "{stderr}");
-    let v: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(r.code, 0, "{}", r.stderr);
+    let v: serde_json::Value = serde_json::from_str(r.stdout.trim()).unwrap();
     assert_eq!(v["dims"], serde_json::json!([64, 64, 93]));
     let mesh = clem_io::read_mesh(&out).unwrap();
     assert_eq!(mesh.vertex_count() as u64, v["vertices"].as_u64().unwrap());
@@ -128,12 +105,7 @@ fn mesh_errors_are_one_line() {
         ),
     ];
     for (args, needle) in cases {
-        let (code, _, stderr) = clem(&args);
-        assert_ne!(code, 0, "{args:?}");
-        assert!(!stderr.contains("panicked"), "{stderr}");
-        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        assert_eq!(lines.len(), 1, "{args:?}: {stderr:?}");
-        assert!(lines[0].contains(needle), "{args:?}: {}", lines[0]);
+        fails(&args, &[needle]);
     }
     assert!(!out.exists());
 }

@@ -3,27 +3,12 @@
 //! keys are there, and bad options are one line on stderr with a non-zero exit.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::clem;
+
 use clem_io::read_nifti;
 use serde_json::Value;
-use std::process::Command;
-
-struct Run {
-    code: i32,
-    stdout: String,
-    stderr: String,
-}
-
-fn clem(args: &[&str]) -> Run {
-    let out = Command::new(env!("CARGO_BIN_EXE_clem"))
-        .args(args)
-        .output()
-        .expect("clem runs");
-    Run {
-        code: out.status.code().unwrap_or(-1),
-        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
-        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
-    }
-}
 
 #[test]
 fn writes_ct_and_labels_that_read_back_with_the_reported_geometry() {

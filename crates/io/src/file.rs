@@ -23,6 +23,29 @@ pub(crate) fn open_regular(path: &Path) -> Result<(File, u64), IoError> {
     Ok((file, meta.len()))
 }
 
+/// Calls `each(line_number, line)` for every line of a text file, numbered from 1. Bytes that
+/// are not UTF-8 (names and comments may hold any) are replaced, so keywords and numbers,
+/// which are ASCII, still parse.
+pub(crate) fn for_each_line(
+    path: &Path,
+    mut each: impl FnMut(usize, &str) -> Result<(), IoError>,
+) -> Result<(), IoError> {
+    let (file, _) = open_regular(path)?;
+    let mut reader = io::BufReader::new(file);
+    let mut bytes = Vec::new();
+    let mut line_no = 0usize;
+    loop {
+        bytes.clear();
+        let n = io::BufRead::read_until(&mut reader, b'\n', &mut bytes)
+            .map_err(|e| IoError::read(path, e))?;
+        if n == 0 {
+            return Ok(());
+        }
+        line_no += 1;
+        each(line_no, &String::from_utf8_lossy(&bytes))?;
+    }
+}
+
 /// Distinguishes temporary files of concurrent writes from one process.
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 

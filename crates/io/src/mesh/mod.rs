@@ -165,6 +165,35 @@ fn fan(polygon: &[u32], triangles: &mut Vec<[u32; 3]>) {
     }
 }
 
+/// Three numbers from a text line's words, as a point; `what` names the thing in errors
+/// (`"a vertex"`, `"a point"`).
+pub(super) fn parse_xyz<'a>(
+    words: &mut impl Iterator<Item = &'a str>,
+    path: &std::path::Path,
+    format: &'static str,
+    line_no: usize,
+    what: &str,
+) -> Result<DVec3, IoError> {
+    let mut xyz = [0.0f64; 3];
+    for c in &mut xyz {
+        let word = words.next().ok_or_else(|| {
+            IoError::parse(
+                path,
+                format,
+                format!("line {line_no}: {what} needs x, y and z"),
+            )
+        })?;
+        *c = word.parse().map_err(|_| {
+            IoError::parse(
+                path,
+                format,
+                format!("line {line_no}: '{word}' is not a number"),
+            )
+        })?;
+    }
+    Ok(DVec3::from_array(xyz))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -5,11 +5,11 @@
 //! by a face, and vertices no face uses are dropped. Here the vertices are exactly the file's
 //! `v` lines, in order, parsed as `f64`.
 
-use super::fan;
+use super::{fan, parse_xyz};
 use crate::IoError;
-use crate::file::{open_regular, write_atomically};
+use crate::file::{for_each_line, write_atomically};
 use clem_geom::{DVec3, TriMesh};
-use std::io::{BufRead, BufReader, Write};
+use std::io::Write;
 use std::path::Path;
 
 const FORMAT: &str = "OBJ";
@@ -27,45 +27,14 @@ pub(super) enum Want {
 /// Indices are not range-checked here when they are positive (a face may name a vertex
 /// defined further down); `TriMesh::new` checks them.
 pub(super) fn read(path: &Path, want: Want) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), IoError> {
-    let (file, _) = open_regular(path)?;
-    let mut reader = BufReader::new(file);
     let mut positions = Vec::new();
     let mut triangles = Vec::new();
     let mut polygon = Vec::new();
-    let mut bytes = Vec::new();
-    let mut line_no = 0usize;
-    loop {
-        bytes.clear();
-        let n = reader
-            .read_until(b'\n', &mut bytes)
-            .map_err(|e| IoError::read(path, e))?;
-        if n == 0 {
-            break;
-        }
-        line_no += 1;
-        // Comments and names may hold any bytes; the keywords and numbers are ASCII.
-        let line = String::from_utf8_lossy(&bytes);
+    for_each_line(path, |line_no, line| {
         let mut words = line.split_ascii_whitespace();
         match words.next() {
             Some("v") => {
-                let mut xyz = [0.0f64; 3];
-                for c in &mut xyz {
-                    let word = words.next().ok_or_else(|| {
-                        IoError::parse(
-                            path,
-                            FORMAT,
-                            format!("line {line_no}: a vertex needs x, y and z"),
-                        )
-                    })?;
-                    *c = word.parse().map_err(|_| {
-                        IoError::parse(
-                            path,
-                            FORMAT,
-                            format!("line {line_no}: '{word}' is not a number"),
-                        )
-                    })?;
-                }
-                positions.push(DVec3::from_array(xyz));
+                positions.push(parse_xyz(&mut words, path, FORMAT, line_no, "a vertex")?);
             }
             Some("f") if want == Want::Mesh => {
                 polygon.clear();
@@ -89,7 +58,8 @@ pub(super) fn read(path: &Path, want: Want) -> Result<(Vec<DVec3>, Vec<[u32; 3]>
             // vt, vn, vp, l, p, o, g, s, usemtl, mtllib, comments, blank lines.
             _ => {}
         }
-    }
+        Ok(())
+    })?;
     Ok((positions, triangles))
 }
 

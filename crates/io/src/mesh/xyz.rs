@@ -1,9 +1,9 @@
 //! XYZ point text: one `x y z` per line.
 
+use super::parse_xyz;
 use crate::IoError;
-use crate::file::open_regular;
+use crate::file::for_each_line;
 use clem_geom::DVec3;
-use std::io::{BufRead, BufReader};
 use std::path::Path;
 
 const FORMAT: &str = "XYZ";
@@ -11,47 +11,18 @@ const FORMAT: &str = "XYZ";
 /// Reads one point per line from the first three numbers, separated by spaces, tabs or
 /// commas; later columns, blank lines and `#` comment lines are ignored.
 pub(super) fn read(path: &Path) -> Result<Vec<DVec3>, IoError> {
-    let (file, _) = open_regular(path)?;
-    let mut reader = BufReader::new(file);
     let mut points = Vec::new();
-    let mut bytes = Vec::new();
-    let mut line_no = 0usize;
-    loop {
-        bytes.clear();
-        let n = reader
-            .read_until(b'\n', &mut bytes)
-            .map_err(|e| IoError::read(path, e))?;
-        if n == 0 {
-            break;
-        }
-        line_no += 1;
-        let line = String::from_utf8_lossy(&bytes);
+    for_each_line(path, |line_no, line| {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
-            continue;
+            return Ok(());
         }
         let mut words = line
             .split(|c: char| c.is_ascii_whitespace() || c == ',')
             .filter(|w| !w.is_empty());
-        let mut xyz = [0.0f64; 3];
-        for c in &mut xyz {
-            let word = words.next().ok_or_else(|| {
-                IoError::parse(
-                    path,
-                    FORMAT,
-                    format!("line {line_no}: a point needs x, y and z"),
-                )
-            })?;
-            *c = word.parse().map_err(|_| {
-                IoError::parse(
-                    path,
-                    FORMAT,
-                    format!("line {line_no}: '{word}' is not a number"),
-                )
-            })?;
-        }
-        points.push(DVec3::from_array(xyz));
-    }
+        points.push(parse_xyz(&mut words, path, FORMAT, line_no, "a point")?);
+        Ok(())
+    })?;
     Ok(points)
 }
 

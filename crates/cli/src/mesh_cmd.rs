@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use clem_anatomy::marching_cubes;
+use clem_anatomy::{TAUBIN_LAMBDA, TAUBIN_MU, body_mask, marching_cubes, taubin_smooth};
 use clem_geom::Volume;
 use clem_io::{MeshFormat, read_dicom_series, read_nifti, write_mesh};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -21,6 +21,13 @@ pub struct MeshArgs {
     /// The iso-value, HU (e.g. −300 for the skin against air, +200 for bone).
     #[arg(long, allow_hyphen_values = true, value_parser = crate::parse::finite)]
     iso: f64,
+    /// Only the skin: the outer surface of the body (the largest component above --iso, with
+    /// the air it encloses filled), instead of every surface at --iso.
+    #[arg(long)]
+    skin: bool,
+    /// Taubin smoothing iterations applied to the surface (0: none).
+    #[arg(long, default_value_t = 0)]
+    smooth: usize,
     /// The mesh to write (OBJ, PLY, STL by extension), in patient LPS mm.
     #[arg(long)]
     out: PathBuf,
@@ -68,9 +75,23 @@ pub fn run(args: &MeshArgs) -> Result<()> {
     let read_s = t.elapsed().as_secs_f64();
     spinner.set_message(format!("marching cubes at {} HU", args.iso));
     let t = Instant::now();
-    let mesh = marching_cubes(&ct.volume, args.iso)
-        .with_context(|| format!("{} at {} HU", args.ct.display(), args.iso))?;
-    let march_s = t.elapsed().as_secs_f64();
+    let context = || format!("{} at {} HU", args.ct.display(), args.iso);
+    let mut mesh = if args.skin {
+        spinner.set_message("body mask (largest component, enclosed air filled)");
+        let mask = body_mask(&ct.volume, args.iso);
+        let mut levels = mask.filled_like(0.0f32);
+        for (l, &m) in levels.data_mut().iter_mut().zip(mask.data()) {
+            *l = if m { 1.0 } else { 0.0 };
+        }
+        marching_cubes(&levels, 0.5).with_context(context)?
+    } else {
+        marching_cubes(&ct.volume, args.iso).with_context(context)?
+    };
+    if args.smooth > 0 {
+        spinner.set_message(format!("Taubin smoothing, {} iterations", args.smooth));
+        mesh = taubin_smooth(&mesh, args.smooth, TAUBIN_LAMBDA, TAUBIN_MU)?;
+    }
+    let surface_s = t.elapsed().as_secs_f64();
     spinner.set_message(format!("writing {}", args.out.display()));
     write_mesh(&args.out, &mesh, format)?;
     spinner.finish_and_clear();
@@ -88,14 +109,14 @@ pub fn run(args: &MeshArgs) -> Result<()> {
                 "faces": mesh.triangle_count(),
                 "area_mm2": mesh.area_mm2(),
                 "read_s": read_s,
-                "marching_cubes_s": march_s,
+                "surface_s": surface_s,
                 "warnings": ct.warnings,
                 "out": args.out.display().to_string(),
             })
         );
     } else {
         println!(
-            "{} × {} × {} voxels read in {read_s:.2} s; {} vertices, {} triangles, {:.0} mm² in {march_s:.3} s; wrote {}",
+            "{} × {} × {} voxels read in {read_s:.2} s; {} vertices, {} triangles, {:.0} mm² in {surface_s:.3} s; wrote {}",
             dims[0],
             dims[1],
             dims[2],

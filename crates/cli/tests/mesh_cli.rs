@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{clem, fails, shared};
+use common::{clem, fails, json, shared};
 
 #[test]
 fn head_ct_skin_surface() {
@@ -31,6 +31,48 @@ fn head_ct_skin_surface() {
     // A head of about 200 mm × 200 mm × 140 mm: its skin is tens of thousands of mm².
     let area = v["area_mm2"].as_f64().unwrap();
     assert!((5e4..2e5).contains(&area), "area {area}");
+}
+
+#[test]
+fn popi_skin_only() {
+    let Some(ct) = shared("ct/popi-thorax-00") else {
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("skin.ply");
+    let all = json(&clem(&[
+        "mesh",
+        "--ct",
+        ct.to_str().unwrap(),
+        "--iso",
+        "-300",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    let skin = json(&clem(&[
+        "mesh",
+        "--ct",
+        ct.to_str().unwrap(),
+        "--iso",
+        "-300",
+        "--skin",
+        "--smooth",
+        "5",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    let (a, s) = (
+        all["area_mm2"].as_f64().unwrap(),
+        skin["area_mm2"].as_f64().unwrap(),
+    );
+    // The skin alone is well under half of every −300 HU surface (lungs, airways, table).
+    assert!(s < 0.5 * a, "skin {s} of {a} mm²");
+    assert_eq!(
+        clem_io::read_mesh(&out).unwrap().triangle_count() as u64,
+        skin["faces"].as_u64().unwrap()
+    );
 }
 
 #[test]

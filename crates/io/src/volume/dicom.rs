@@ -641,7 +641,8 @@ fn assemble(
         source,
     };
 
-    if nz_in == 1 {
+    // One slice has no gap to measure: its k spacing is its SliceThickness.
+    let single_slice_mm = (nz_in == 1).then(|| {
         let thickness = slices[0].slice_thickness;
         let sz = thickness.unwrap_or(1.0);
         warnings.push(format!(
@@ -652,26 +653,8 @@ fn assemble(
                 "no SliceThickness; 1 mm assumed"
             }
         ));
-        let data = images.into_iter().flatten().collect();
-        let volume = Volume::with_direction(
-            [cols, rows, 1],
-            [sx, sy, sz],
-            pos(&slices[0]),
-            direction,
-            data,
-        )
-        .map_err(invalid)?;
-        return Ok(CtVolume {
-            volume,
-            series_uid,
-            description,
-            modality,
-            files,
-            slice_positions_mm: d,
-            resampled: false,
-            warnings,
-        });
-    }
+        sz
+    });
 
     // Detect gantry tilt: the in-plane offset of each slice from the first.
     let p0 = pos(&slices[0]);
@@ -709,9 +692,9 @@ fn assemble(
 
     if !tilted && !uneven {
         let data = images.into_iter().flatten().collect();
-        let volume =
-            Volume::with_direction([cols, rows, nz_in], [sx, sy, mean_gap], p0, direction, data)
-                .map_err(invalid)?;
+        let sz = single_slice_mm.unwrap_or(mean_gap);
+        let volume = Volume::with_direction([cols, rows, nz_in], [sx, sy, sz], p0, direction, data)
+            .map_err(invalid)?;
         return Ok(CtVolume {
             volume,
             series_uid,

@@ -2,27 +2,15 @@
 //! Torso skin mesh and on a large generated mesh, through sequences of moving contacts.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::data;
+
 use clem_geom::{DVec3, TriMesh};
 use clem_model::profile::clem_exponent;
 use clem_model::{
     AnyProfile, ClemProfile, Contact, ContinuumProfile, Deformer, Profile, deform_brute_force,
 };
-use std::path::PathBuf;
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!(
-            "skipping: {} not found (the shared data folder is absent)",
-            p.display()
-        );
-        None
-    }
-}
 
 /// Runs a sequence of contacts through the deformer, checking after every step that it equals
 /// brute force, that every vertex that moved was reported, and at the end that a release puts

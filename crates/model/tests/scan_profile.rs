@@ -11,6 +11,10 @@
 //! normalised value.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
+use common::data;
+
 use clem_geom::{DVec3, SpatialGrid, TriMesh};
 use clem_model::fit::{FitModel, fit, normalise};
 use clem_model::scan::{DropReason, MeasureAlong, Sampling, ScanRole};
@@ -19,7 +23,6 @@ use clem_model::{
     ScanProfile, ScanSurface, profile_from_scans,
 };
 use std::collections::HashMap;
-use std::path::PathBuf;
 
 const CYLINDER_MM: f64 = 80.0;
 const DEPTH_MM: f64 = 5.0;
@@ -401,21 +404,6 @@ fn spikes_on_the_pressed_scan_are_dropped() {
 }
 
 /// The shared data folder, or `None` (after saying why) when it is absent.
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        println!(
-            "skipping: {} not found (the shared data folder is absent)",
-            p.display()
-        );
-        None
-    }
-}
-
 /// The part of `mesh` within `radius_mm` of `centre`, its triangles split `levels` times into
 /// four at their edge midpoints (shared between neighbours, so without cracks); after each
 /// split only the triangles that may reach within `radius_mm` are kept.

@@ -422,6 +422,20 @@ impl LemSolver {
         presses: &[Press],
         incompressible: bool,
     ) -> Result<LemSolution, LemError> {
+        // A contact of more elements than the cache holds grows it for this solve only, so a
+        // wide indenter does not leave hundreds of columns of N values behind.
+        let limit = self.cache.capacity;
+        let result = self.solve_with_cache(presses, incompressible);
+        self.cache.capacity = limit;
+        self.cache.columns.truncate(limit);
+        result
+    }
+
+    fn solve_with_cache(
+        &mut self,
+        presses: &[Press],
+        incompressible: bool,
+    ) -> Result<LemSolution, LemError> {
         let n = self.topology.len();
         let mut free_presses = Vec::with_capacity(presses.len());
         for (k, p) in presses.iter().enumerate() {

@@ -216,6 +216,20 @@ fn cache_and_refactor() {
     for p in &many {
         assert_eq!(s.dl_mm[p.element], -1.0);
     }
+    // ...and the cache shrinks back to its 2 columns: the last two pressed are kept, the
+    // first is not.
+    let before = solver.solves_performed();
+    solver
+        .solve(&[Press::depth(many[4].element, 1.0)], false)
+        .unwrap();
+    solver
+        .solve(&[Press::depth(many[3].element, 1.0)], false)
+        .unwrap();
+    assert_eq!(solver.solves_performed(), before);
+    solver
+        .solve(&[Press::depth(many[0].element, 1.0)], false)
+        .unwrap();
+    assert_eq!(solver.solves_performed(), before + 1);
     // New material: refactored with the same symbolic analysis, same answer as a new solver.
     let m2 = material(0.2, 0.01);
     solver.set_material(m2).unwrap();

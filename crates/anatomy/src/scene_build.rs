@@ -205,13 +205,6 @@ pub fn scene_from_ct(
             .tissues
             .push(Tissue::new(label_name.clone(), *role, mesh));
     }
-    for name in landmark::ALL {
-        if scene.landmark(name).is_none() {
-            report.notes.push(format!(
-                "landmark {name} not placed (give it with --landmark)"
-            ));
-        }
-    }
     Ok((scene, report))
 }
 

@@ -168,10 +168,17 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     for w in &ct.warnings {
         eprintln!("warning: {w}");
     }
-    let notes: Vec<&String> = report
+    // The standard landmarks the data did not define and the user did not give.
+    let notes: Vec<String> = report
         .notes
         .iter()
-        .filter(|n| !n.starts_with("landmark") || scene.landmark(landmark_of(n)).is_none())
+        .cloned()
+        .chain(
+            clem_anatomy::scene::landmark::ALL
+                .iter()
+                .filter(|n| scene.landmark(n).is_none())
+                .map(|n| format!("landmark {n} not placed (give it with --landmark)")),
+        )
         .collect();
     if args.json {
         let tissues: Vec<serde_json::Value> = scene
@@ -230,11 +237,6 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         }
     }
     Ok(())
-}
-
-/// The landmark a "landmark NAME not placed" note is about.
-fn landmark_of(note: &str) -> &str {
-    note.split_whitespace().nth(1).unwrap_or("")
 }
 
 fn run_surface(args: &MeshArgs, out: &Path) -> Result<()> {

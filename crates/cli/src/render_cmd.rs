@@ -161,14 +161,11 @@ fn add_scene(
             let near = caster
                 .nearest_point(contact, 100.0)
                 .with_context(|| format!("--contact {contact}: no skin within 100 mm"))?;
-            let [a, b, c] = tissue.mesh.triangles()[near.triangle as usize];
-            let p = tissue.mesh.positions();
-            let normal = (p[b as usize] - p[a as usize])
-                .cross(p[c as usize] - p[a as usize])
-                .normalize_or_zero();
+            let normal = tissue.mesh.triangle_normal(near.triangle);
             let pressed = near.point - normal * depth;
             let mechanics = SkinMechanics::shipped()?;
-            let mut deformer = clem_model::Deformer::new(p, mechanics.finger)?;
+            let mut deformer =
+                clem_model::Deformer::new(tissue.mesh.positions(), mechanics.finger)?;
             deformer.apply(near.point, pressed);
             if let Some(changed) = deformer.changed_range() {
                 dented = Some((

@@ -153,6 +153,14 @@ impl TriMesh {
         t.map(|v| self.positions[v as usize])
     }
 
+    /// The unit normal of triangle `t` (right-handed in its corner order: outward for an
+    /// outward-oriented closed mesh); zero for a degenerate triangle. `t` must be a triangle
+    /// index of this mesh.
+    pub fn triangle_normal(&self, t: u32) -> DVec3 {
+        self.triangle_cross(&self.triangles[t as usize])
+            .normalize_or_zero()
+    }
+
     /// Twice-area normal of each triangle (cross product of two edges), mm².
     fn triangle_cross(&self, t: &[u32; 3]) -> DVec3 {
         let [a, b, c] = self.corners(t);

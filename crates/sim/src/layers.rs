@@ -65,10 +65,7 @@ impl TissueIndex {
 
     /// The unit normal of skin triangle `t` (outward for a closed, outward-oriented skin).
     pub fn skin_normal(&self, t: u32) -> DVec3 {
-        let [a, b, c] = self.skin_mesh.triangles()[t as usize];
-        let p = self.skin_mesh.positions();
-        let (a, b, c) = (p[a as usize], p[b as usize], p[c as usize]);
-        (b - a).cross(c - a).normalize_or_zero()
+        self.skin_mesh.triangle_normal(t)
     }
 
     /// The distance from `point` along `direction` to the nearest bone, mm, if any bone is hit

@@ -8,6 +8,18 @@
 //! counted; with no accepted packet for `timeout` (50 ms by default) the device reports
 //! [`DeviceError::Stale`] and the servo ramps the force to zero. After a stale period any
 //! sequence number is accepted again (a restarted driver).
+//!
+//! The bridge has one owner: the source address of the first accepted pose (or the pinned
+//! [`UdpConfig::peer`]). Datagrams from any other source are counted
+//! ([`UdpCounts::peers_rejected`]) and dropped before they are decoded, so they never touch the
+//! sequence state; an unpinned owner that has sent no accepted pose for
+//! [`UdpConfig::owner_timeout`] (1 s by default) loses the session to the next peer. Force
+//! packets go only to the owner and only while its stream is fresh: when it goes stale, one
+//! last packet with zero force and [`FORCE_FLAG_STALE`] is sent, then nothing until it sends
+//! a pose again. There is no authentication: bind to `127.0.0.1` (see the protocol doc).
+//!
+//! [`ForceReceiver`] is the driver side's rule for the force stream (newest packet wins, zero
+//! force when packets stop for 50 ms), used by the `clem-udp-driver` binary.
 
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::sync::Arc;
@@ -32,7 +44,9 @@ pub const POSE_PACKET_LEN: usize = 112;
 pub const FORCE_PACKET_LEN: usize = 72;
 /// Pose flag bit: the velocity field is valid.
 pub const POSE_FLAG_VELOCITY_VALID: u32 = 1 << 0;
-/// Force flag bit: clem considers the pose stream stale (it is ramping the force to zero).
+/// Force flag bit: clem considers the pose stream stale. It marks the last force packet clem
+/// sends to a peer whose poses stopped (its force is zero); no more follow until a pose is
+/// accepted again.
 pub const FORCE_FLAG_STALE: u32 = 1 << 0;
 
 /// A pose packet (driver → clem), decoded.
@@ -258,10 +272,19 @@ pub fn encode_force_packet(p: &ForcePacket) -> [u8; FORCE_PACKET_LEN] {
 /// Configuration of a [`UdpDevice`].
 #[derive(Clone, Debug, PartialEq)]
 pub struct UdpConfig {
-    /// No accepted pose for this long makes the device stale (50 ms by default).
+    /// No accepted pose for this long makes the device stale (50 ms by default): the servo
+    /// ramps the force to zero and no more force packets are sent.
     pub timeout: Duration,
-    /// Where force packets go; `None`: to the source address of the newest accepted pose.
+    /// The pinned peer: the only source whose datagrams are accepted, and where force packets
+    /// go, compared exactly (IP and port, as the socket reports the source). `None`: the
+    /// session belongs to the source of the first accepted pose, until it has been silent for
+    /// [`owner_timeout`](Self::owner_timeout).
     pub peer: Option<SocketAddr>,
+    /// An unpinned owner with no accepted pose for this long may be replaced by another peer
+    /// (1 s by default: issue 17, item 4; twenty times the stale `timeout`, so a hiccup in the
+    /// owner's stream does not hand the device to someone else, short enough for a driver
+    /// restarted on a new port). Ignored with a pinned [`peer`](Self::peer).
+    pub owner_timeout: Duration,
     /// What the device reports as its capabilities (the driver's device; the Touch's by
     /// default).
     pub capabilities: Capabilities,
@@ -274,6 +297,7 @@ impl Default for UdpConfig {
         Self {
             timeout: Duration::from_millis(50),
             peer: None,
+            owner_timeout: Duration::from_secs(1),
             capabilities: Capabilities {
                 name: "UDP bridge".to_string(),
                 ..Capabilities::geomagic_touch()
@@ -289,6 +313,7 @@ struct CounterCells {
     accepted: AtomicU64,
     out_of_order: AtomicU64,
     malformed: AtomicU64,
+    peers_rejected: AtomicU64,
     sent: AtomicU64,
     send_errors: AtomicU64,
 }
@@ -309,8 +334,12 @@ pub struct UdpCounts {
     pub accepted: u64,
     /// Pose packets dropped as duplicates or out of order.
     pub out_of_order: u64,
-    /// Datagrams that were not valid pose packets.
+    /// Datagrams from the session's owner (or from a peer free to take the session) that were
+    /// not valid pose packets.
     pub malformed: u64,
+    /// Datagrams dropped, undecoded, because they came from a source other than the session's
+    /// owner or pinned peer.
+    pub peers_rejected: u64,
     /// Force packets sent.
     pub sent: u64,
     /// Force packets the OS refused to send.
@@ -326,6 +355,7 @@ impl UdpCounters {
             accepted: c.accepted.load(Ordering::Relaxed),
             out_of_order: c.out_of_order.load(Ordering::Relaxed),
             malformed: c.malformed.load(Ordering::Relaxed),
+            peers_rejected: c.peers_rejected.load(Ordering::Relaxed),
             sent: c.sent.load(Ordering::Relaxed),
             send_errors: c.send_errors.load(Ordering::Relaxed),
         }
@@ -342,7 +372,11 @@ pub struct UdpDevice {
     socket: UdpSocket,
     local: SocketAddr,
     config: UdpConfig,
-    peer: Option<SocketAddr>,
+    /// The session's owner: the pinned peer, or the source of the accepted poses.
+    owner: Option<SocketAddr>,
+    /// Force packets are being sent to the owner: from an accepted pose until the stale
+    /// notice has gone out.
+    streaming: bool,
     newest: Option<PosePacket>,
     newest_arrival: Option<Instant>,
     epoch: Instant,
@@ -352,7 +386,8 @@ pub struct UdpDevice {
 }
 
 impl UdpDevice {
-    /// Binds a non-blocking socket on `address` (e.g. `"0.0.0.0:7777"`, or port 0 for any).
+    /// Binds a non-blocking socket on `address` (e.g. `"127.0.0.1:7777"`, or port 0 for any;
+    /// binding beyond loopback lets anyone who can reach the port drive the device).
     pub fn bind(address: impl ToSocketAddrs, config: UdpConfig) -> Result<Self, DeviceError> {
         let socket_error = |address: String, e: std::io::Error| DeviceError::Socket {
             address,
@@ -368,8 +403,9 @@ impl UdpDevice {
         Ok(Self {
             socket,
             local,
-            peer: config.peer,
+            owner: config.peer,
             config,
+            streaming: false,
             newest: None,
             newest_arrival: None,
             epoch: Instant::now(),
@@ -394,6 +430,12 @@ impl UdpDevice {
         self.newest.as_ref()
     }
 
+    /// The session's owner: the pinned peer, or the source of the accepted poses (`None`
+    /// before the first one).
+    pub fn owner(&self) -> Option<SocketAddr> {
+        self.owner
+    }
+
     fn age(&self, now: Instant) -> Option<Duration> {
         self.newest_arrival
             .map(|t| now.saturating_duration_since(t))
@@ -403,8 +445,19 @@ impl UdpDevice {
         self.age(now).is_none_or(|a| a > self.config.timeout)
     }
 
+    /// Whether a datagram from `from` may be looked at: it comes from the owner, or there is
+    /// no owner yet, or the (unpinned) owner has been silent for `owner_timeout`.
+    fn admits(&self, from: SocketAddr, now: Instant) -> bool {
+        match self.owner {
+            None => true,
+            Some(owner) if owner == from => true,
+            Some(_) if self.config.peer.is_some() => false,
+            Some(_) => self.age(now).is_none_or(|a| a >= self.config.owner_timeout),
+        }
+    }
+
     /// Reads every pending datagram (up to `max_packets_per_read`), keeping the newest valid
-    /// pose.
+    /// pose of the session's owner.
     fn drain(&mut self) {
         let c = &self.counters.cells;
         for _ in 0..self.config.max_packets_per_read.max(1) {
@@ -420,6 +473,10 @@ impl UdpDevice {
             };
             bump(&c.received);
             let now = Instant::now();
+            if !self.admits(from, now) {
+                bump(&c.peers_rejected);
+                continue;
+            }
             let packet = match decode_pose_packet(&self.buffer[..len]) {
                 Ok(p) => p,
                 Err(_) => {
@@ -427,7 +484,9 @@ impl UdpDevice {
                     continue;
                 }
             };
-            let fresh_session = self.is_stale_at(now);
+            // A new owner, or the owner back after a stale period: a new session, any
+            // sequence goes.
+            let fresh_session = self.owner != Some(from) || self.is_stale_at(now);
             let in_order = self.newest.is_none_or(|n| packet.sequence > n.sequence);
             if !(in_order || fresh_session) {
                 bump(&c.out_of_order);
@@ -436,9 +495,8 @@ impl UdpDevice {
             bump(&c.accepted);
             self.newest = Some(packet);
             self.newest_arrival = Some(now);
-            if self.config.peer.is_none() {
-                self.peer = Some(from);
-            }
+            self.owner = Some(from);
+            self.streaming = true;
         }
     }
 }
@@ -461,12 +519,18 @@ impl HapticDevice for UdpDevice {
         }
     }
 
+    /// Sends `force_n` to the owner while its pose stream is fresh; the first call after it
+    /// went stale sends zero force flagged [`FORCE_FLAG_STALE`], later ones send nothing.
     fn command_force(&mut self, force_n: DVec3) -> Result<(), DeviceError> {
-        let Some(peer) = self.peer else {
-            return Ok(()); // Nobody to send to yet.
+        let (Some(peer), true) = (self.owner, self.streaming) else {
+            return Ok(()); // Nobody to send to, or the stale notice has gone out.
         };
-        self.sequence_out += 1;
         let now = Instant::now();
+        let stale = self.is_stale_at(now);
+        if stale {
+            self.streaming = false;
+        }
+        self.sequence_out += 1;
         let (pose_sequence, pose_driver_time_ns) = self
             .newest
             .map_or((0, 0), |p| (p.sequence, p.driver_time_ns));
@@ -476,16 +540,12 @@ impl HapticDevice for UdpDevice {
                 .unwrap_or(u64::MAX),
             pose_sequence,
             pose_driver_time_ns,
-            force_n: if force_n.is_finite() {
+            force_n: if force_n.is_finite() && !stale {
                 force_n
             } else {
                 DVec3::ZERO
             },
-            flags: if self.is_stale_at(now) {
-                FORCE_FLAG_STALE
-            } else {
-                0
-            },
+            flags: if stale { FORCE_FLAG_STALE } else { 0 },
         };
         let bytes = encode_force_packet(&packet);
         match self.socket.send_to(&bytes, peer) {
@@ -502,6 +562,69 @@ impl HapticDevice for UdpDevice {
     }
 }
 
+/// The driver side of the force stream (protocol doc, "The driver"): applies the force packet
+/// with the largest `sequence`, drops older ones, and commands zero force when no packet has
+/// arrived for `timeout`. After a timeout any `sequence` is accepted again (a restarted clem
+/// counts from 1).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceReceiver {
+    timeout: Duration,
+    newest: Option<(ForcePacket, Instant)>,
+}
+
+impl ForceReceiver {
+    /// The protocol doc's driver timeout, 50 ms: the same as clem's pose timeout
+    /// ([`UdpConfig::timeout`]'s default), so each side stops within 50 ms of the other.
+    pub const DEFAULT_TIMEOUT: Duration = Duration::from_millis(50);
+
+    /// A receiver that has seen no packet (its force is zero).
+    pub fn new(timeout: Duration) -> Self {
+        Self {
+            timeout,
+            newest: None,
+        }
+    }
+
+    /// Offers a force packet received at `now`; returns whether it is now the newest (`false`:
+    /// a duplicate or a late packet, dropped).
+    pub fn receive(&mut self, packet: ForcePacket, now: Instant) -> bool {
+        let newer = match self.newest {
+            None => true,
+            Some((n, _)) => packet.sequence > n.sequence || self.is_timed_out(now),
+        };
+        if newer {
+            self.newest = Some((packet, now));
+        }
+        newer
+    }
+
+    /// Whether no packet has arrived for longer than the timeout at `now` (or none ever).
+    pub fn is_timed_out(&self, now: Instant) -> bool {
+        self.newest
+            .is_none_or(|(_, at)| now.saturating_duration_since(at) > self.timeout)
+    }
+
+    /// The force to apply at `now`, N, device frame: the newest packet's, zero after the
+    /// timeout.
+    pub fn force_at(&self, now: Instant) -> DVec3 {
+        match self.newest {
+            Some((p, _)) if !self.is_timed_out(now) => p.force_n,
+            _ => DVec3::ZERO,
+        }
+    }
+
+    /// The newest packet accepted.
+    pub fn newest(&self) -> Option<&ForcePacket> {
+        self.newest.as_ref().map(|(p, _)| p)
+    }
+}
+
+impl Default for ForceReceiver {
+    fn default() -> Self {
+        Self::new(Self::DEFAULT_TIMEOUT)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -509,7 +632,7 @@ mod tests {
     fn pose(seq: u64) -> PosePacket {
         PosePacket {
             sequence: seq,
-            driver_time_ns: seq * 1_000_000,
+            driver_time_ns: seq.wrapping_mul(1_000_000),
             position_mm: DVec3::new(1.0, -2.0, 3.5),
             orientation: DQuat::from_rotation_z(0.3),
             velocity_mm_s: Some(DVec3::new(0.1, 0.2, 0.3)),
@@ -713,6 +836,208 @@ mod tests {
         std::thread::sleep(Duration::from_millis(10));
         assert!(dev.read_state().is_ok());
         assert_eq!(dev.newest_pose().unwrap().sequence, 1);
+    }
+
+    /// A driver-side socket on loopback.
+    fn peer_socket() -> UdpSocket {
+        UdpSocket::bind("127.0.0.1:0").unwrap()
+    }
+
+    /// The force packets that reach `socket` within `wait` (each read waits up to `wait`).
+    fn forces_within(socket: &UdpSocket, wait: Duration) -> Vec<ForcePacket> {
+        socket.set_read_timeout(Some(wait)).unwrap();
+        let mut buf = [0u8; 256];
+        let mut got = Vec::new();
+        while let Ok((n, _)) = socket.recv_from(&mut buf) {
+            got.push(decode_force_packet(&buf[..n]).unwrap());
+        }
+        got
+    }
+
+    /// One servo tick's worth of device calls, after letting loopback deliver what was sent.
+    fn tick(dev: &mut UdpDevice, force_n: DVec3) -> Result<ToolState, DeviceError> {
+        std::thread::sleep(Duration::from_millis(5));
+        let s = dev.read_state();
+        dev.command_force(force_n).unwrap();
+        s
+    }
+
+    #[test]
+    fn a_second_peer_is_rejected_before_decoding_and_never_touches_the_sequence() {
+        let mut dev = UdpDevice::bind("127.0.0.1:0", UdpConfig::default()).unwrap();
+        let counters = dev.counters();
+        let to = dev.local_addr();
+        let (owner, intruder) = (peer_socket(), peer_socket());
+        owner.send_to(&encode_pose_packet(&pose(1)), to).unwrap();
+        tick(&mut dev, DVec3::Z).unwrap();
+        assert_eq!(dev.owner(), Some(owner.local_addr().unwrap()));
+        // The intruder: the sequence that would lock the owner out, and garbage.
+        let takeover = PosePacket {
+            position_mm: DVec3::splat(99.0),
+            ..pose(u64::MAX)
+        };
+        intruder
+            .send_to(&encode_pose_packet(&takeover), to)
+            .unwrap();
+        intruder.send_to(b"hello", to).unwrap();
+        owner.send_to(&encode_pose_packet(&pose(2)), to).unwrap();
+        let s = tick(&mut dev, DVec3::Z).unwrap();
+        assert_eq!(s.position_mm, pose(2).position_mm);
+        assert_eq!(dev.newest_pose().unwrap().sequence, 2);
+        let c = counters.get();
+        assert_eq!(
+            (
+                c.received,
+                c.accepted,
+                c.peers_rejected,
+                c.malformed,
+                c.out_of_order
+            ),
+            (4, 2, 2, 0, 0),
+            "{c:?}"
+        );
+        let to_owner = forces_within(&owner, Duration::from_millis(200));
+        assert_eq!(
+            to_owner.iter().map(|f| f.pose_sequence).collect::<Vec<_>>(),
+            [1, 2]
+        );
+        assert!(forces_within(&intruder, Duration::from_millis(100)).is_empty());
+    }
+
+    #[test]
+    fn a_stale_owner_gets_one_zero_force_stale_notice_then_nothing() {
+        let mut dev = UdpDevice::bind("127.0.0.1:0", UdpConfig::default()).unwrap();
+        let counters = dev.counters();
+        let owner = peer_socket();
+        owner
+            .send_to(&encode_pose_packet(&pose(1)), dev.local_addr())
+            .unwrap();
+        tick(&mut dev, DVec3::new(0.0, 0.0, 2.0)).unwrap();
+        std::thread::sleep(Duration::from_millis(60));
+        for _ in 0..5 {
+            assert!(tick(&mut dev, DVec3::new(0.0, 0.0, 1.5)).is_err());
+        }
+        let got = forces_within(&owner, Duration::from_millis(200));
+        assert_eq!(got.len(), 2, "{got:?}");
+        assert_eq!((got[0].flags, got[0].force_n.z), (0, 2.0));
+        assert_eq!(
+            (got[1].flags, got[1].force_n),
+            (FORCE_FLAG_STALE, DVec3::ZERO)
+        );
+        assert_eq!(counters.get().sent, 2);
+        // A pose again: the stream resumes.
+        owner
+            .send_to(&encode_pose_packet(&pose(2)), dev.local_addr())
+            .unwrap();
+        tick(&mut dev, DVec3::Z).unwrap();
+        let got = forces_within(&owner, Duration::from_millis(200));
+        assert_eq!(got.len(), 1);
+        assert_eq!((got[0].flags, got[0].pose_sequence), (0, 2));
+    }
+
+    #[test]
+    fn a_silent_owner_loses_the_session_after_one_second_and_only_then() {
+        let mut dev = UdpDevice::bind("127.0.0.1:0", UdpConfig::default()).unwrap();
+        let counters = dev.counters();
+        let to = dev.local_addr();
+        let (owner, newcomer) = (peer_socket(), peer_socket());
+        owner.send_to(&encode_pose_packet(&pose(1000)), to).unwrap();
+        tick(&mut dev, DVec3::Z).unwrap();
+        let owner_last = Instant::now();
+        // Stale (silent for more than 50 ms) but not gone: the session stays the owner's.
+        std::thread::sleep(Duration::from_millis(300));
+        newcomer.send_to(&encode_pose_packet(&pose(1)), to).unwrap();
+        assert!(tick(&mut dev, DVec3::Z).is_err());
+        assert_eq!(counters.get().peers_rejected, 1);
+        assert_eq!(dev.owner(), Some(owner.local_addr().unwrap()));
+        // Silent for more than 1 s: the next peer takes over, starting from any sequence.
+        let wait = Duration::from_millis(1100).saturating_sub(owner_last.elapsed());
+        std::thread::sleep(wait);
+        newcomer.send_to(&encode_pose_packet(&pose(1)), to).unwrap();
+        assert!(tick(&mut dev, DVec3::Z).is_ok());
+        assert_eq!(dev.owner(), Some(newcomer.local_addr().unwrap()));
+        assert_eq!(dev.newest_pose().unwrap().sequence, 1);
+        // The old owner is now the intruder.
+        owner.send_to(&encode_pose_packet(&pose(1001)), to).unwrap();
+        let _ = tick(&mut dev, DVec3::Z); // Fresh or, after a long stall here, stale.
+        let c = counters.get();
+        assert_eq!((c.accepted, c.peers_rejected), (2, 2), "{c:?}");
+        let to_newcomer = forces_within(&newcomer, Duration::from_millis(200));
+        assert_eq!(
+            to_newcomer
+                .iter()
+                .map(|f| f.pose_sequence)
+                .collect::<Vec<_>>(),
+            [1, 1]
+        );
+        // The old owner had its one force and its stale notice, nothing since.
+        let to_owner = forces_within(&owner, Duration::from_millis(100));
+        assert_eq!(
+            to_owner.iter().map(|f| f.flags).collect::<Vec<_>>(),
+            [0, FORCE_FLAG_STALE]
+        );
+    }
+
+    #[test]
+    fn a_pinned_peer_is_the_only_accepted_source() {
+        let (pinned, other) = (peer_socket(), peer_socket());
+        let config = UdpConfig {
+            peer: Some(pinned.local_addr().unwrap()),
+            owner_timeout: Duration::from_millis(100),
+            ..UdpConfig::default()
+        };
+        let mut dev = UdpDevice::bind("127.0.0.1:0", config).unwrap();
+        let counters = dev.counters();
+        let to = dev.local_addr();
+        // Nobody has sent yet: still only the pinned peer gets in, and nothing is sent.
+        other.send_to(&encode_pose_packet(&pose(1)), to).unwrap();
+        assert!(tick(&mut dev, DVec3::Z).is_err());
+        pinned.send_to(&encode_pose_packet(&pose(1)), to).unwrap();
+        assert!(tick(&mut dev, DVec3::Z).is_ok());
+        // However long the pinned peer is silent, nobody else takes over.
+        std::thread::sleep(Duration::from_millis(250));
+        other.send_to(&encode_pose_packet(&pose(2)), to).unwrap();
+        assert!(tick(&mut dev, DVec3::Z).is_err());
+        let c = counters.get();
+        assert_eq!((c.accepted, c.peers_rejected), (1, 2), "{c:?}");
+        assert!(forces_within(&other, Duration::from_millis(100)).is_empty());
+        let to_pinned = forces_within(&pinned, Duration::from_millis(200));
+        assert_eq!(
+            to_pinned.iter().map(|f| f.flags).collect::<Vec<_>>(),
+            [0, FORCE_FLAG_STALE]
+        );
+    }
+
+    fn force(seq: u64, z: f64) -> ForcePacket {
+        ForcePacket {
+            sequence: seq,
+            clem_time_ns: 0,
+            pose_sequence: 0,
+            pose_driver_time_ns: 0,
+            force_n: DVec3::new(0.0, 0.0, z),
+            flags: 0,
+        }
+    }
+
+    #[test]
+    fn force_receiver_keeps_the_newest_and_zeroes_after_its_timeout() {
+        let t0 = Instant::now();
+        let ms = |m: u64| t0 + Duration::from_millis(m);
+        let mut r = ForceReceiver::default();
+        assert_eq!(r.force_at(t0), DVec3::ZERO, "nothing received yet");
+        assert!(r.is_timed_out(t0));
+        assert!(r.receive(force(5, 1.0), t0));
+        assert!(!r.receive(force(5, 9.0), ms(1)), "duplicate");
+        assert!(!r.receive(force(4, 9.0), ms(1)), "late");
+        assert!(r.receive(force(6, 2.0), ms(10)));
+        assert_eq!(r.newest().unwrap().sequence, 6);
+        assert_eq!(r.force_at(ms(60)).z, 2.0, "50 ms after the newest packet");
+        assert!(!r.is_timed_out(ms(60)));
+        assert_eq!(r.force_at(ms(61)), DVec3::ZERO, "more than 50 ms: zero");
+        assert!(r.is_timed_out(ms(61)));
+        // After the timeout a restarted clem's sequence 1 is taken.
+        assert!(r.receive(force(1, 3.0), ms(100)));
+        assert_eq!(r.force_at(ms(100)).z, 3.0);
     }
 
     #[test]

@@ -6,30 +6,58 @@
 //!
 //! ```text
 //! clem-udp-driver --clem 127.0.0.1:7777 [--bind 127.0.0.1:0] [--duration-s 2]
-//!                 [--rate-hz 1000] [--trajectory press|circle|still] [--json]
+//!                 [--rate-hz 1000] [--trajectory press|circle|insert|still] [--json]
 //! ```
 //!
+//! It takes force packets only from the `--clem` address, applies the newest one and applies
+//! zero force when none has arrived for 50 ms ([`ForceReceiver`]). The trajectories are in the
+//! device frame as the trainer maps it (protocol doc, "Frame mapping in the trainer"): the skin
+//! at the insertion site is at z = −40 mm.
+//!
 //! On exit it prints one summary line (JSON with `--json`): poses sent, forces received,
-//! the largest force magnitude received, the last force, the round-trip time percentiles.
+//! the largest force magnitude received, the force applied at the end, the round-trip time
+//! percentiles.
 
 use std::net::{SocketAddr, ToSocketAddrs, UdpSocket};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use clem_haptics::udp::{PosePacket, decode_force_packet, encode_pose_packet};
+use clem_haptics::udp::{ForceReceiver, PosePacket, decode_force_packet, encode_pose_packet};
 use clem_haptics::{HapticDevice, Histogram, VirtualClock, VirtualDevice, VirtualDeviceConfig};
 use glam::DVec3;
 
-const USAGE: &str = "usage: clem-udp-driver --clem HOST:PORT [--bind HOST:PORT] [--duration-s S] \
-[--rate-hz HZ] [--trajectory press|circle|still] [--json]";
+const USAGE: &str = "\
+usage: clem-udp-driver --clem HOST:PORT [options]
+
+Plays a simulated Touch-like device against clem's UDP bridge (--device udp:HOST:PORT).
+
+  --clem HOST:PORT     where clem listens (required); force packets from elsewhere are dropped
+  --bind HOST:PORT     this driver's address (default 127.0.0.1:0)
+  --duration-s S       how long to run (default 2)
+  --rate-hz HZ         pose rate, (0, 20000] (default 1000)
+  --trajectory NAME    press | circle | insert | still (default press); in the trainer the
+                       skin at the insertion site is at device z = -40 mm:
+                         press   from 5 mm above the skin to 10 mm into it over 1 s, held
+                         circle  a 20 mm circle at 0.5 Hz, 2 mm into the skin
+                         insert  from 5 mm above the skin to 30 mm under it over 3 s, held
+                         still   held at the device origin, 40 mm in front of the skin
+  --json               print the summary as one line of JSON
+  -h, --help           print this and exit";
+
+/// Where the skin at the trainer's `insertion_site` lies along the device's z axis, mm: the
+/// trainer places the device origin `REAL_DEVICE_STANDOFF_MM` = 40 mm in front of it, device
+/// z pointing anterior (crates/app/src/device.rs, `SceneMappedDevice::front_view`).
+const SKIN_Z_MM: f64 = -40.0;
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Trajectory {
-    /// Down from 5 mm above the origin to 10 mm below it over 1 s, then held.
+    /// Down from 5 mm above the skin to 10 mm into it over 1 s, then held.
     Press,
-    /// A 20 mm circle in the x-y plane at 0.5 Hz, 2 mm below the origin.
+    /// A 20 mm circle in the x-y plane at 0.5 Hz, 2 mm into the skin.
     Circle,
-    /// Held at the origin.
+    /// Down from 5 mm above the skin to 30 mm under it over 3 s (11.7 mm/s), then held.
+    Insert,
+    /// Held at the device origin (40 mm in front of the skin: touches nothing).
     Still,
 }
 
@@ -43,14 +71,20 @@ struct Args {
     json: bool,
 }
 
-fn parse_args() -> Result<Args, String> {
+/// What the command line asks for.
+#[derive(Debug)]
+enum Command {
+    Run(Args),
+    Help,
+}
+
+fn parse_args(mut it: impl Iterator<Item = String>) -> Result<Command, String> {
     let mut clem = None;
     let mut bind = "127.0.0.1:0".to_string();
     let mut duration_s = 2.0;
     let mut rate_hz = 1000.0;
     let mut trajectory = Trajectory::Press;
     let mut json = false;
-    let mut it = std::env::args().skip(1);
     while let Some(arg) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match arg.as_str() {
@@ -85,32 +119,38 @@ fn parse_args() -> Result<Args, String> {
                 trajectory = match v.as_str() {
                     "press" => Trajectory::Press,
                     "circle" => Trajectory::Circle,
+                    "insert" => Trajectory::Insert,
                     "still" => Trajectory::Still,
-                    _ => return Err(format!("--trajectory {v}: expected press, circle or still")),
+                    _ => {
+                        return Err(format!(
+                            "--trajectory {v}: expected press, circle, insert or still"
+                        ));
+                    }
                 };
             }
             "--json" => json = true,
-            "-h" | "--help" => return Err(USAGE.to_string()),
-            other => return Err(format!("unknown argument {other}; {USAGE}")),
+            "-h" | "--help" => return Ok(Command::Help),
+            other => return Err(format!("unknown argument {other}; see --help")),
         }
     }
-    Ok(Args {
-        clem: clem.ok_or(format!("--clem is required; {USAGE}"))?,
+    Ok(Command::Run(Args {
+        clem: clem.ok_or("--clem is required; see --help")?,
         bind,
         duration_s,
         rate_hz,
         trajectory,
         json,
-    })
+    }))
 }
 
 fn target(trajectory: Trajectory, t: f64) -> DVec3 {
     match trajectory {
-        Trajectory::Press => DVec3::new(0.0, 0.0, 5.0 - 15.0 * t.min(1.0)),
+        Trajectory::Press => DVec3::new(0.0, 0.0, SKIN_Z_MM + 5.0 - 15.0 * t.min(1.0)),
         Trajectory::Circle => {
             let w = std::f64::consts::PI * t;
-            DVec3::new(20.0 * w.cos(), 20.0 * w.sin(), -2.0)
+            DVec3::new(20.0 * w.cos(), 20.0 * w.sin(), SKIN_Z_MM - 2.0)
         }
+        Trajectory::Insert => DVec3::new(0.0, 0.0, SKIN_Z_MM + 5.0 - 35.0 * (t / 3.0).min(1.0)),
         Trajectory::Still => DVec3::ZERO,
     }
 }
@@ -121,10 +161,14 @@ struct Summary {
     send_errors: u64,
     forces_received: u64,
     forces_dropped: u64,
+    peers_rejected: u64,
     malformed: u64,
     max_force_n: f64,
+    /// The force applied on the last tick (zero once clem's packets have stopped for 50 ms).
     last_force_n: DVec3,
     stale_flags: u64,
+    /// How often the force stream stopped for the timeout while it had been flowing.
+    force_timeouts: u64,
 }
 
 fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
@@ -143,7 +187,8 @@ fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
     let mut device = VirtualDevice::scripted(config, move |t| target(trajectory, t));
     let mut summary = Summary::default();
     let mut rtt_us = Histogram::new(1.0, 100_000);
-    let mut newest_force_seq = 0u64;
+    let mut forces = ForceReceiver::default();
+    let mut force_live = false;
     let mut buf = [0u8; 2048];
     let epoch = Instant::now();
     let period = Duration::from_secs_f64(period_s);
@@ -153,14 +198,14 @@ fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
     while Instant::now() < end {
         spin_sleep::sleep_until(deadline);
         deadline += period;
-        // Forces first: apply the newest one received.
+        // Forces first: keep the newest one received from clem.
         loop {
             match socket.recv_from(&mut buf) {
+                // Only clem may push the motor: anyone else's packets are dropped unread.
+                Ok((_, from)) if from != args.clem => summary.peers_rejected += 1,
                 Ok((n, _)) => match decode_force_packet(&buf[..n]) {
-                    Ok(f) if f.sequence > newest_force_seq => {
-                        newest_force_seq = f.sequence;
+                    Ok(f) if forces.receive(f, Instant::now()) => {
                         summary.forces_received += 1;
-                        summary.last_force_n = f.force_n;
                         summary.max_force_n = summary.max_force_n.max(f.force_n.length());
                         if f.flags & clem_haptics::udp::FORCE_FLAG_STALE != 0 {
                             summary.stale_flags += 1;
@@ -170,7 +215,6 @@ fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
                             rtt_us
                                 .record(now_ns.saturating_sub(f.pose_driver_time_ns) as f64 * 1e-3);
                         }
-                        let _ = device.command_force(f.force_n);
                     }
                     Ok(_) => summary.forces_dropped += 1,
                     Err(_) => summary.malformed += 1,
@@ -179,6 +223,15 @@ fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
                 Err(_) => break, // e.g. ICMP port unreachable from a previous send
             }
         }
+        // Then the force for this tick: the newest, or zero when clem has gone quiet.
+        let now = Instant::now();
+        let timed_out = forces.is_timed_out(now);
+        if timed_out && force_live {
+            summary.force_timeouts += 1;
+        }
+        force_live = !timed_out;
+        summary.last_force_n = forces.force_at(now);
+        let _ = device.command_force(summary.last_force_n);
         let state = device
             .read_state()
             .map_err(|e| format!("virtual device failed: {e}"))?;
@@ -200,8 +253,12 @@ fn run(args: &Args) -> Result<(Summary, Histogram, DVec3), String> {
 }
 
 fn main() -> ExitCode {
-    let args = match parse_args() {
-        Ok(a) => a,
+    let args = match parse_args(std::env::args().skip(1)) {
+        Ok(Command::Run(a)) => a,
+        Ok(Command::Help) => {
+            println!("{USAGE}");
+            return ExitCode::SUCCESS;
+        }
         Err(e) => {
             eprintln!("clem-udp-driver: {e}");
             return ExitCode::from(2);
@@ -212,15 +269,18 @@ fn main() -> ExitCode {
             if args.json {
                 println!(
                     "{{\"poses_sent\":{},\"send_errors\":{},\"forces_received\":{},\
-                     \"forces_dropped\":{},\"malformed\":{},\"stale_flags\":{},\
+                     \"forces_dropped\":{},\"peers_rejected\":{},\"malformed\":{},\
+                     \"stale_flags\":{},\"force_timeouts\":{},\
                      \"max_force_n\":{},\"last_force_n\":[{},{},{}],\
                      \"final_position_mm\":[{},{},{}],\"rtt_p50_us\":{},\"rtt_p99_us\":{}}}",
                     s.poses_sent,
                     s.send_errors,
                     s.forces_received,
                     s.forces_dropped,
+                    s.peers_rejected,
                     s.malformed,
                     s.stale_flags,
+                    s.force_timeouts,
                     s.max_force_n,
                     s.last_force_n.x,
                     s.last_force_n.y,
@@ -251,5 +311,49 @@ fn main() -> ExitCode {
             eprintln!("clem-udp-driver: {e}");
             ExitCode::from(1)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn deepest_z(trajectory: Trajectory) -> f64 {
+        (0..=5000)
+            .map(|i| target(trajectory, f64::from(i) * 1e-3).z)
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn trajectories_start_in_front_of_the_skin_and_reach_it_in_the_trainers_mapping() {
+        for t in [Trajectory::Press, Trajectory::Insert] {
+            assert_eq!(target(t, 0.0).z, SKIN_Z_MM + 5.0, "{t:?} starts 5 mm out");
+        }
+        assert_eq!(deepest_z(Trajectory::Press), SKIN_Z_MM - 10.0);
+        assert_eq!(deepest_z(Trajectory::Circle), SKIN_Z_MM - 2.0);
+        assert_eq!(deepest_z(Trajectory::Insert), SKIN_Z_MM - 30.0);
+        assert_eq!(
+            deepest_z(Trajectory::Still),
+            0.0,
+            "the origin, off the skin"
+        );
+    }
+
+    #[test]
+    fn help_is_a_request_not_an_error() {
+        let args = |a: &[&str]| parse_args(a.iter().map(|s| s.to_string()));
+        assert!(matches!(args(&["--help"]), Ok(Command::Help)));
+        assert!(matches!(
+            args(&["--clem", "127.0.0.1:1", "-h"]),
+            Ok(Command::Help)
+        ));
+        assert!(matches!(
+            args(&["--clem", "127.0.0.1:1", "--trajectory", "insert"]),
+            Ok(Command::Run(Args {
+                trajectory: Trajectory::Insert,
+                ..
+            }))
+        ));
+        assert!(args(&["--trajectory", "dive"]).is_err());
     }
 }

@@ -28,6 +28,12 @@ pub trait ForceField: Send {
     fn inputs_fresh(&self) -> bool {
         true
     }
+
+    /// Called by the servo when its safety trips (a fault ramps the force down, or the
+    /// emergency stop engages): the field forgets any contact state it keeps from earlier
+    /// poses (a stored contact point, a proxy), so that contact is re-acquired from the next
+    /// pose it is given. Runs on the servo thread: must not allocate.
+    fn restart_contact(&mut self) {}
 }
 
 impl<F: FnMut(&ToolState, f64) -> DVec3 + Send> ForceField for F {
@@ -42,6 +48,9 @@ impl ForceField for Box<dyn ForceField> {
     }
     fn inputs_fresh(&self) -> bool {
         (**self).inputs_fresh()
+    }
+    fn restart_contact(&mut self) {
+        (**self).restart_contact();
     }
 }
 
@@ -163,6 +172,11 @@ impl ForceField for SurfaceField {
 
     fn inputs_fresh(&self) -> bool {
         self.age_s <= self.config.stale_after_s
+    }
+
+    fn restart_contact(&mut self) {
+        // The proxy's friction hold is dropped: it is placed anew from the next pose.
+        self.surface.proxy.reset();
     }
 }
 

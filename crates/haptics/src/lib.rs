@@ -7,7 +7,8 @@
 //!   loaded at run time) and, with the `haply` feature (not default), `HaplyInverse3`.
 //! - [`Servo`]: the 1 kHz servo thread; [`ServoCore`] is its per-tick logic on any clock.
 //! - [`ForceField`]: what the servo asks for a force each tick (implemented by the simulation).
-//! - [`safety`]: clamp, rate limit, watchdog ramp and emergency stop.
+//! - [`safety`]: clamp, rate limit, watchdog ramp, fade-in and emergency stop;
+//!   [`pose_guard`]: the check of every pose before it touches any state.
 //! - [`render`]: god-object spring-damper on a local plane, a stiff layer under the skin, the
 //!   needle axis constraint.
 //!
@@ -20,8 +21,10 @@ pub mod haply;
 #[cfg(feature = "openhaptics")]
 #[allow(unsafe_code)]
 pub mod openhaptics;
+pub mod pose_guard;
 pub mod render;
 pub mod safety;
+pub mod safety_log;
 pub mod servo;
 pub mod slot;
 pub mod stats;
@@ -39,11 +42,13 @@ pub use field::{
 pub use haply::{HaplyConfig, HaplyInverse3};
 #[cfg(feature = "openhaptics")]
 pub use openhaptics::OpenHapticsDevice;
+pub use pose_guard::{PoseFault, PoseGuard};
 pub use render::{
     AxisConstraintParams, AxisForce, ContactPlane, GodObject, LayeredSurface, NeedleAxis,
     NeedleAxisConstraint, StiffLayer, SurfaceForce, SurfaceParams,
 };
 pub use safety::{SafetyConfig, SafetyFilter, SafetyInputs, SafetyMode, SafetyStatus};
+pub use safety_log::{SafetyLog, Trip, TripCause};
 pub use servo::{
     EmergencyStop, Servo, ServoConfig, ServoCore, ServoError, ServoHandle, ServoReport, ServoState,
     TickRecord, measure_servo,

@@ -3,13 +3,17 @@
 //! 1. **Emergency stop**: force zero at once, latched (until the flag is reset), bypassing the
 //!    rate limit.
 //! 2. **Watchdog**: when the device is stale, the force field reports stale inputs, the field's
-//!    force is not finite, or the device pose jumps more than a threshold between ticks, the
-//!    force ramps *linearly* from its last value to zero over `ramp_down_s` (50 ms by default).
-//!    The ramp always runs to zero once started; afterwards the force stays zero until every
-//!    condition has cleared, then fades back in over `fade_in_s`.
+//!    force is not finite, or the servo refused the device's pose (non-finite, outside the
+//!    workspace, or moving faster than a hand: see [`crate::servo`]), the force ramps
+//!    *linearly* from its last output to zero over `ramp_down_s` (50 ms by default). The ramp
+//!    always runs to zero once started; afterwards the force stays zero until every condition
+//!    has cleared, then fades back in over `fade_in_s`.
 //! 3. **Clamp**: the magnitude is limited to the maximum force (direction kept).
 //! 4. **Rate limit**: the change of force per tick is limited to `max_force_rate_n_per_ms`
 //!    times the tick's duration (direction of the change kept).
+//! 5. **Fade-in** (after a trip, an emergency stop, or at start): the clamped, rate-limited force
+//!    is scaled by `(t − t_fade) / fade_in_s`, so what reaches the device rises linearly from
+//!    zero to its clamped value over `fade_in_s` however much the field asks for.
 //!
 //! Everything is allocation-free and clock-agnostic: the caller passes its time.
 
@@ -27,22 +31,37 @@ pub struct SafetyConfig {
     pub ramp_down_s: f64,
     /// Duration of the linear fade-in after the watchdog or an emergency stop clears, s.
     pub fade_in_s: f64,
-    /// A device pose moving more than this between two ticks trips the watchdog, mm.
-    pub pose_jump_mm: f64,
+    /// A device pose implying a speed above this over any window up to
+    /// [`speed_window_s`](Self::speed_window_s) is refused and trips the watchdog, mm/s.
+    /// Default 5 m/s: fast reaching movements of the hand peak at about 1–2 m/s (Flash &
+    /// Hogan 1985, J Neurosci 5:1688, minimum-jerk reaching; ballistic arm movements stay
+    /// under ~3 m/s), so 5 m/s is well above anything a hand on a stylus does and well below
+    /// what a corrupt or spoofed pose implies.
+    pub max_speed_mm_s: f64,
+    /// The longest window over which the speed is judged, s (20 ms: a jump split into small
+    /// steps over up to 20 ticks at 1 kHz is still seen).
+    pub speed_window_s: f64,
+    /// A pose farther than this outside the device's usable workspace box is refused, mm. The
+    /// usable box of a Touch (160 × 120 × 70 mm) is smaller than the reach of its arm, so the
+    /// margin leaves room for the stylus at the edges of its travel and refuses only poses no
+    /// desk device can report.
+    pub workspace_margin_mm: f64,
     /// Fade the force in when the servo starts (the stylus may already be inside an object).
     pub fade_in_at_start: bool,
 }
 
 impl Default for SafetyConfig {
-    /// Device maximum, 1 N/ms, 50 ms ramp down, 200 ms fade in, 20 mm jump (20 m/s at 1 kHz,
-    /// far beyond a hand's speed), fade in at start.
+    /// Device maximum, 1 N/ms, 50 ms ramp down, 200 ms fade in, 5 m/s over up to 20 ms,
+    /// 100 mm outside the workspace, fade in at start.
     fn default() -> Self {
         Self {
             max_force_n: f64::INFINITY,
             max_force_rate_n_per_ms: 1.0,
             ramp_down_s: 0.05,
             fade_in_s: 0.2,
-            pose_jump_mm: 20.0,
+            max_speed_mm_s: 5000.0,
+            speed_window_s: 0.02,
+            workspace_margin_mm: 100.0,
             fade_in_at_start: true,
         }
     }
@@ -71,10 +90,21 @@ pub struct SafetyInputs {
     pub device_stale: bool,
     /// The force field reported its own inputs stale.
     pub inputs_stale: bool,
-    /// The device pose jumped more than the threshold since the previous tick.
+    /// The device pose moved faster than a hand can (over some window up to the speed
+    /// window); the pose was refused.
     pub pose_jump: bool,
+    /// The device pose was refused as impossible: not finite, or outside the workspace (with
+    /// its margin).
+    pub pose_fault: bool,
     /// The emergency stop is engaged.
     pub emergency_stop: bool,
+}
+
+impl SafetyInputs {
+    /// Whether any condition that trips the watchdog holds (the emergency stop aside).
+    pub fn is_fault(&self) -> bool {
+        self.device_stale || self.inputs_stale || self.pose_jump || self.pose_fault
+    }
 }
 
 /// What safety did on one tick (published in the servo state).
@@ -124,6 +154,8 @@ pub struct SafetyFilter {
     ramp_from_n: DVec3,
     ramp_start_s: f64,
     fade_start_s: Option<f64>,
+    /// The clamped, rate-limited force before the fade, N (the rate limit's memory).
+    last_limited_n: DVec3,
     last_output_n: DVec3,
     counters: SafetyCounters,
 }
@@ -157,6 +189,7 @@ impl SafetyFilter {
             ramp_from_n: DVec3::ZERO,
             ramp_start_s: 0.0,
             fade_start_s: None,
+            last_limited_n: DVec3::ZERO,
             last_output_n: DVec3::ZERO,
             counters: SafetyCounters::default(),
         }
@@ -205,6 +238,7 @@ impl SafetyFilter {
         if inputs.emergency_stop {
             self.mode = SafetyMode::EmergencyStop;
             self.last_output_n = DVec3::ZERO;
+            self.last_limited_n = DVec3::ZERO;
             status.mode = self.mode;
             return (DVec3::ZERO, status);
         }
@@ -213,7 +247,7 @@ impl SafetyFilter {
             self.mode = SafetyMode::Stopped;
         }
 
-        let fault = inputs.device_stale || inputs.inputs_stale || inputs.pose_jump || !finite;
+        let fault = inputs.is_fault() || !finite;
         match self.mode {
             SafetyMode::Normal | SafetyMode::FadingIn if fault => {
                 self.mode = SafetyMode::RampingDown;
@@ -225,27 +259,42 @@ impl SafetyFilter {
             SafetyMode::Stopped if !fault => {
                 self.mode = SafetyMode::FadingIn;
                 self.fade_start_s = Some(now_s);
+                // The rate limit starts again from zero with the fade.
+                self.last_limited_n = DVec3::ZERO;
             }
             _ => {}
         }
 
-        let mut out = match self.mode {
-            SafetyMode::Normal => desired_n,
-            SafetyMode::FadingIn => {
-                let start = *self.fade_start_s.get_or_insert(now_s);
-                let s = (now_s - start) / self.fade_in_s;
-                if s >= 1.0 {
-                    self.mode = SafetyMode::Normal;
-                    self.fade_start_s = None;
-                    desired_n
+        let out = match self.mode {
+            SafetyMode::Normal | SafetyMode::FadingIn => {
+                let limited = self.clamp_and_limit(desired_n, dt_s, &mut status);
+                self.last_limited_n = limited;
+                if self.mode == SafetyMode::FadingIn {
+                    let start = *self.fade_start_s.get_or_insert(now_s);
+                    let s = (now_s - start) / self.fade_in_s;
+                    if s >= 1.0 {
+                        self.mode = SafetyMode::Normal;
+                        self.fade_start_s = None;
+                        limited
+                    } else {
+                        limited * s.max(0.0)
+                    }
                 } else {
-                    desired_n * s.max(0.0)
+                    limited
                 }
             }
             SafetyMode::RampingDown => {
+                // The ramp starts from what the device was last given (already within the
+                // clamp); its slope is the watchdog's own, not the rate limit's.
                 let s = 1.0 - (now_s - self.ramp_start_s) / self.ramp_down_s;
                 if s <= 0.0 {
-                    self.mode = SafetyMode::Stopped;
+                    if fault {
+                        self.mode = SafetyMode::Stopped;
+                    } else {
+                        // All clear as the ramp ends: the fade starts on this very tick.
+                        self.mode = SafetyMode::FadingIn;
+                        self.fade_start_s = Some(now_s);
+                    }
                     DVec3::ZERO
                 } else {
                     self.ramp_from_n * s.min(1.0)
@@ -253,35 +302,38 @@ impl SafetyFilter {
             }
             SafetyMode::Stopped | SafetyMode::EmergencyStop => DVec3::ZERO,
         };
+        if self.mode != SafetyMode::Normal && self.mode != SafetyMode::FadingIn {
+            self.last_limited_n = DVec3::ZERO;
+        }
 
-        // Clamp (direction kept).
+        self.last_output_n = out;
+        status.mode = self.mode;
+        (out, status)
+    }
+
+    /// The clamp (direction kept), then the rate limit against the last limited force.
+    fn clamp_and_limit(&mut self, desired_n: DVec3, dt_s: f64, status: &mut SafetyStatus) -> DVec3 {
+        let mut out = desired_n;
         let magnitude = out.length();
         if magnitude > self.max_force_n {
             out *= self.max_force_n / magnitude;
             status.clamped = true;
             self.counters.clamped_ticks += 1;
         }
-
-        // Rate limit, except while the watchdog ramps (its slope is the watchdog's own).
-        if matches!(self.mode, SafetyMode::Normal | SafetyMode::FadingIn) {
-            let dt = if dt_s.is_finite() {
-                dt_s.clamp(0.0, self.max_rate_dt_s)
-            } else {
-                0.0
-            };
-            let max_step = self.rate_n_per_s * dt;
-            let delta = out - self.last_output_n;
-            let step = delta.length();
-            if step > max_step {
-                out = self.last_output_n + delta * (max_step / step);
-                status.rate_limited = true;
-                self.counters.rate_limited_ticks += 1;
-            }
+        let dt = if dt_s.is_finite() {
+            dt_s.clamp(0.0, self.max_rate_dt_s)
+        } else {
+            0.0
+        };
+        let max_step = self.rate_n_per_s * dt;
+        let delta = out - self.last_limited_n;
+        let step = delta.length();
+        if step > max_step {
+            out = self.last_limited_n + delta * (max_step / step);
+            status.rate_limited = true;
+            self.counters.rate_limited_ticks += 1;
         }
-
-        self.last_output_n = out;
-        status.mode = self.mode;
-        (out, status)
+        out
     }
 }
 
@@ -330,6 +382,7 @@ mod tests {
                 device_stale: rng.next() < 0.01,
                 inputs_stale: rng.next() < 0.01,
                 pose_jump: rng.next() < 0.01,
+                pose_fault: rng.next() < 0.01,
                 emergency_stop: rng.next() < 0.001,
             };
             let (out, _) = f.apply(desired, inputs, k as f64 * DT, DT * rng.next() * 3.0);

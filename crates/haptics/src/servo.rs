@@ -27,7 +27,10 @@ use glam::DVec3;
 
 use crate::device::{Capabilities, DeviceErrorKind, HapticDevice, ToolState};
 use crate::field::ForceField;
-use crate::safety::{SafetyConfig, SafetyCounters, SafetyFilter, SafetyInputs, SafetyStatus};
+use crate::pose_guard::{PoseFault, PoseGuard};
+use crate::safety::{
+    SafetyConfig, SafetyCounters, SafetyFilter, SafetyInputs, SafetyMode, SafetyStatus,
+};
 use crate::slot::{SlotReader, SlotWriter, slot};
 use crate::stats::{ServoStats, TickStats};
 
@@ -103,6 +106,9 @@ pub struct ServoState {
     pub safety: SafetyStatus,
     /// The device error seen this tick, if any.
     pub device_error: Option<DeviceErrorKind>,
+    /// Why the device's pose was refused this tick, if it was (the pose then touched no
+    /// state; `tool` is the last good one).
+    pub pose_fault: Option<PoseFault>,
 }
 
 /// A per-tick record for a recorder thread (the published state itself).
@@ -127,7 +133,7 @@ pub enum ServoError {
 pub struct ServoCore {
     period_s: f64,
     velocity_filter_hz: f64,
-    pose_jump_mm: f64,
+    guard: PoseGuard,
     safety: SafetyFilter,
     last_tool: ToolState,
     have_tool: bool,
@@ -153,11 +159,7 @@ impl ServoCore {
             } else {
                 50.0
             },
-            pose_jump_mm: if config.safety.pose_jump_mm.is_nan() {
-                f64::INFINITY
-            } else {
-                config.safety.pose_jump_mm
-            },
+            guard: PoseGuard::new(&config.safety, capabilities, period_s),
             safety: SafetyFilter::new(&config.safety, capabilities.max_force_n, period_s),
             last_tool: ToolState::default(),
             have_tool: false,
@@ -184,8 +186,10 @@ impl ServoCore {
         self.device_errors
     }
 
-    /// Runs one tick at servo time `now_s`: read `device`, compute `field`'s force, apply
-    /// safety (with the emergency stop engaged when `emergency_stop`), command the device.
+    /// Runs one tick at servo time `now_s`: read `device`, check its pose (see
+    /// [`crate::pose_guard`]), compute `field`'s force, apply safety (with the emergency stop
+    /// engaged when `emergency_stop`), command the device. When safety trips (or the emergency
+    /// stop engages) the field is told to [restart its contact](ForceField::restart_contact).
     /// Allocation-free.
     pub fn tick<D, F>(
         &mut self,
@@ -205,19 +209,20 @@ impl ServoCore {
         self.last_now_s = Some(now_s);
 
         let mut device_error = None;
-        let mut pose_jump = false;
+        let mut pose_fault = None;
         let mut fresh_tool = None;
         match device.read_state() {
-            Ok(state) if state.is_finite() => fresh_tool = Some(state),
-            Ok(_) => device_error = Some(DeviceErrorKind::InvalidState),
+            Ok(state) => match self
+                .guard
+                .check(state.position_mm, state.is_finite(), now_s)
+            {
+                Ok(()) => fresh_tool = Some(state),
+                Err(fault) => pose_fault = Some(fault),
+            },
             Err(e) => device_error = Some(e.kind()),
         }
 
         let field_force_n = if let Some(mut tool) = fresh_tool {
-            if self.have_tool {
-                let moved = (tool.position_mm - self.last_tool.position_mm).length();
-                pose_jump = moved > self.pose_jump_mm;
-            }
             tool.velocity_mm_s = Some(self.velocity(&tool, dt_s));
             self.last_tool = tool;
             self.have_tool = true;
@@ -225,16 +230,39 @@ impl ServoCore {
             self.last_field_force_n = f;
             f
         } else {
-            self.device_errors += 1;
+            if device_error.is_some() {
+                self.device_errors += 1;
+            } else {
+                // A refused pose: the velocity estimate restarts from the next good one.
+                self.have_tool = false;
+            }
             self.last_field_force_n
         };
         let inputs = SafetyInputs {
             device_stale: device_error.is_some(),
             inputs_stale: !field.inputs_fresh(),
-            pose_jump,
+            pose_jump: pose_fault == Some(PoseFault::TooFast),
+            pose_fault: matches!(
+                pose_fault,
+                Some(PoseFault::NonFinite | PoseFault::OutsideWorkspace)
+            ),
             emergency_stop,
         };
+        let was_rendering = matches!(
+            self.safety.mode(),
+            SafetyMode::Normal | SafetyMode::FadingIn
+        );
         let (force_n, safety) = self.safety.apply(field_force_n, inputs, now_s, dt_s);
+        if was_rendering
+            && matches!(
+                safety.mode,
+                SafetyMode::RampingDown | SafetyMode::EmergencyStop
+            )
+        {
+            // What the field held from earlier poses (a tenting contact point, a proxy) is not
+            // to be trusted once the force stopped: contact is re-acquired from the next pose.
+            field.restart_contact();
+        }
         if let Err(e) = device.command_force(force_n)
             && device_error.is_none()
         {
@@ -249,6 +277,7 @@ impl ServoCore {
             force_n,
             safety,
             device_error,
+            pose_fault,
         };
         self.tick += 1;
         state

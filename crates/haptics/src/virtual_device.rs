@@ -156,7 +156,10 @@ pub struct VirtualDeviceConfig {
     pub handle: VirtualHandle,
     /// The simulated hand.
     pub hand: HandModel,
-    /// What the device reports as its capabilities (defaults to the Geomagic Touch's).
+    /// What the device reports as its capabilities: by default the Geomagic Touch's force and
+    /// stiffness limits with an unbounded workspace, since a virtual device goes wherever its
+    /// target source (a script, the mouse in scene coordinates) takes it; set the workspace to
+    /// simulate a real device's travel.
     pub capabilities: Capabilities,
     /// Where the handle starts, mm.
     pub initial_position_mm: DVec3,
@@ -177,6 +180,8 @@ impl Default for VirtualDeviceConfig {
             hand: HandModel::default(),
             capabilities: Capabilities {
                 name: "virtual (Touch-like)".to_string(),
+                workspace_min_mm: DVec3::NEG_INFINITY,
+                workspace_max_mm: DVec3::INFINITY,
                 ..Capabilities::geomagic_touch()
             },
             initial_position_mm: DVec3::ZERO,

@@ -165,8 +165,12 @@ fn watchdog_ramps_to_zero_on_a_pose_jump() {
     dev.offset_mm = DVec3::new(0.0, 0.0, 30.0); // a 30 mm jump in one tick (tracking glitch)
     let after = run(&mut core, &mut dev, &mut field, 300, 100);
     assert!(after[0].safety.inputs.pose_jump);
-    // The field now asks for about 14 N; the output only ramps down from where it was.
-    assert!(after[0].field_force_n.length() > 10.0);
+    // The jumped pose is refused: the field is not asked, the published tool is the last good.
+    assert_eq!(after[0].tool, before.last().unwrap().tool);
+    assert_eq!(after[0].field_force_n, before.last().unwrap().field_force_n);
+    // 20 ms later the new pose is accepted and the field asks for about 14 N; the output
+    // only ramps down from where it was.
+    assert!(after[30].field_force_n.length() > 10.0);
     assert_linear_ramp(&after[..51], f0);
     // The jump is over: the force fades back in (toward the field's value, rate limited).
     assert_eq!(after[99].safety.mode, SafetyMode::FadingIn);

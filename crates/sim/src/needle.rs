@@ -32,6 +32,13 @@ pub const NEEDLE_AXIS: DVec3 = DVec3::NEG_Z;
 /// How far behind the tip the skin is looked for along the axis, mm.
 const LOOK_BACK_MM: f64 = 40.0;
 
+/// After the servo's safety tripped, an inserted needle whose tip is farther than this from
+/// its axis is taken out (a new pass) instead of being pulled back onto the axis, mm. The
+/// axis constraint's 0.6 N/mm reaches the Touch's 3.3 N at 5.5 mm off axis; a needle in
+/// tissue cannot move 3 mm sideways during a ~50 ms trip, so a pose that far off is a
+/// tracking fault or a re-zeroed device, not the needle.
+const REACQUIRE_OFF_AXIS_MM: f64 = 3.0;
+
 /// The needle axis of a tool orientation.
 pub fn needle_direction(orientation: DQuat) -> DVec3 {
     (orientation * NEEDLE_AXIS).normalize_or(NEEDLE_AXIS)
@@ -131,10 +138,13 @@ pub struct Needle {
     axis: Option<NeedleAxis>,
     normal: DVec3,
     layers: Layers,
-    /// Friction per mm of depth along the current axis, N/mm, one entry per mm.
-    friction_per_mm: Vec<f64>,
+    /// Friction of the shaft with the tip at each whole mm of depth along the current axis, N
+    /// (a prefix sum of the friction per mm, `MAX_DEPTH_MM + 1` entries).
+    friction_to_mm: Vec<f64>,
     cut_mm: f64,
     bone_reported: bool,
+    /// The next tick checks that the tip is still on the axis (set by a safety trip).
+    recheck_axis: bool,
 }
 
 impl Needle {
@@ -153,9 +163,10 @@ impl Needle {
             axis: None,
             normal: DVec3::Z,
             layers: Layers::with_capacity(),
-            friction_per_mm: Vec::with_capacity(MAX_DEPTH_MM as usize + 2),
+            friction_to_mm: Vec::with_capacity(MAX_DEPTH_MM as usize + 2),
             cut_mm: 0.0,
             bone_reported: false,
+            recheck_axis: false,
         }
     }
 
@@ -188,6 +199,19 @@ impl Needle {
     pub fn reset(&mut self) {
         self.phase = NeedlePhase::Free;
         self.axis = None;
+        self.recheck_axis = false;
+    }
+
+    /// Drops the contact held from earlier poses (the servo's safety tripped): a tenting
+    /// needle lets go of its contact point and, on the next tick, touches the skin again from
+    /// where the tip is then; an inserted needle stays in only if the next pose is within
+    /// [`REACQUIRE_OFF_AXIS_MM`] of its axis, else it is withdrawn.
+    pub fn restart_contact(&mut self) {
+        match self.phase {
+            NeedlePhase::Tenting { .. } => self.phase = NeedlePhase::Free,
+            NeedlePhase::Inserted => self.recheck_axis = true,
+            NeedlePhase::Free => {}
+        }
     }
 
     /// One tick with the tip at `tip_mm` moving at `velocity_mm_s`, pointing along the unit
@@ -289,13 +313,15 @@ impl Needle {
     fn set_axis(&mut self, index: &TissueIndex, entry_mm: DVec3, axis: DVec3) {
         self.axis = NeedleAxis::new(entry_mm, axis);
         index.layers_along(entry_mm, axis, &mut self.layers);
-        self.friction_per_mm.clear();
+        self.friction_to_mm.clear();
+        let mut total = 0.0;
+        self.friction_to_mm.push(total);
         for k in 0..MAX_DEPTH_MM as usize {
-            let mu = self
+            total += self
                 .layers
                 .role_at(k as f64 + 0.5, &self.model)
                 .map_or(0.0, |r| self.model.tissue(r).friction_n_per_mm);
-            self.friction_per_mm.push(mu);
+            self.friction_to_mm.push(total);
         }
         self.bone_reported = false;
     }
@@ -304,8 +330,8 @@ impl Needle {
     fn shaft_friction_n(&self, s: f64) -> f64 {
         let s = s.clamp(0.0, MAX_DEPTH_MM - 1e-9);
         let whole = s.floor() as usize;
-        let full: f64 = self.friction_per_mm[..whole].iter().sum();
-        full + self.friction_per_mm[whole] * (s - whole as f64)
+        let (below, above) = (self.friction_to_mm[whole], self.friction_to_mm[whole + 1]);
+        below + (above - below) * (s - whole as f64)
     }
 
     fn inserted(
@@ -320,7 +346,9 @@ impl Needle {
             return NeedleOutput::default();
         };
         let s = axis.depth_mm(tip_mm);
-        if s < 0.0 {
+        let off_axis = std::mem::take(&mut self.recheck_axis)
+            && axis.lateral_offset_mm(tip_mm).length() > REACQUIRE_OFF_AXIS_MM;
+        if s < 0.0 || off_axis {
             self.reset();
             return NeedleOutput {
                 event: Some(NeedleEvent::Withdrawn),
@@ -344,7 +372,8 @@ impl Needle {
         let v_axial = velocity_mm_s.dot(axis.direction);
         let scale = (v_axial / self.model.velocity_scale_mm_s).tanh();
         let mut resist = self.shaft_friction_n(s.min(self.cut_mm)) * scale;
-        if s > self.cut_mm {
+        let cutting = s > self.cut_mm;
+        if cutting {
             match self
                 .layers
                 .next_membrane(self.cut_mm - 1e-9, s, &self.model)
@@ -372,18 +401,20 @@ impl Needle {
                     self.cut_mm = s;
                 }
             }
-            if let Some(role) = self.layers.role_at(s, &self.model)
-                && v_axial > 0.0
-            {
-                resist += self.model.tissue(role).cutting_n * scale;
-            }
+        }
+        let tip_tissue = self.layers.role_at(s, &self.model);
+        if cutting
+            && v_axial > 0.0
+            && let Some(role) = tip_tissue
+        {
+            resist += self.model.tissue(role).cutting_n * scale;
         }
         let f = self.lateral.force(&axis, tip_mm, velocity_mm_s, -resist);
         NeedleOutput {
             force_n: f.force_n,
             axial_n: -resist,
             depth_mm: s,
-            tip_tissue: self.layers.role_at(s, &self.model),
+            tip_tissue,
             event,
         }
     }

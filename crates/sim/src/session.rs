@@ -220,6 +220,14 @@ impl Session {
         &self.snapshot.metrics
     }
 
+    /// Drops the contact the tool held from earlier poses, because the servo's safety tripped
+    /// (see [`Needle::restart_contact`]; the fingertip's proxy is placed anew from the next
+    /// pose). Replays call it at the same tick.
+    pub fn restart_contact(&mut self) {
+        self.needle.restart_contact();
+        self.palpation.reset();
+    }
+
     /// Marks the session as stopped by the user or the safety layer.
     pub fn abort(&mut self) {
         self.snapshot.metrics.aborted = true;

@@ -21,4 +21,12 @@ pub enum SimError {
     /// A log or output file could not be written or read.
     #[error("{0}")]
     Io(String),
+    /// Writing the session log failed (the run was stopped).
+    #[error("recording to {} failed: {cause}", path.display())]
+    Recording {
+        /// The log.
+        path: std::path::PathBuf,
+        /// What the OS said.
+        cause: std::io::Error,
+    },
 }

@@ -18,6 +18,8 @@ pub struct SessionField {
     records: Option<Sender<Record>>,
     dropped: Arc<AtomicU64>,
     abort: Arc<AtomicBool>,
+    /// Raised by the recorder when a write to the log failed ([`SessionField::watch_recorder`]).
+    recorder_failed: Option<Arc<AtomicBool>>,
 }
 
 impl std::fmt::Debug for SessionField {
@@ -70,6 +72,7 @@ pub fn session_field(
             records,
             dropped: Arc::clone(&dropped),
             abort: Arc::clone(&abort),
+            recorder_failed: None,
         },
         SessionView {
             snapshot: reader,
@@ -80,6 +83,13 @@ pub fn session_field(
 }
 
 impl SessionField {
+    /// Reports stale inputs ([`ForceField::inputs_fresh`] false, so the servo's watchdog ramps
+    /// the force to zero) once `failed` is raised: the [`crate::Recorder::failure_flag`] of
+    /// the recorder taking this field's records.
+    pub fn watch_recorder(&mut self, failed: Arc<AtomicBool>) {
+        self.recorder_failed = Some(failed);
+    }
+
     fn send(&self, record: Record) {
         if let Some(tx) = &self.records
             && tx.try_send(record).is_err()
@@ -113,5 +123,12 @@ impl ForceField for SessionField {
         }
         self.snapshot.write(snapshot);
         out.force_n
+    }
+
+    /// False once the recorder watched by [`SessionField::watch_recorder`] failed.
+    fn inputs_fresh(&self) -> bool {
+        self.recorder_failed
+            .as_ref()
+            .is_none_or(|failed| !failed.load(Ordering::Acquire))
     }
 }

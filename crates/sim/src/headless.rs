@@ -6,11 +6,14 @@ use crate::SimError;
 use crate::field::session_field;
 use crate::metrics::Metrics;
 use crate::record::{Header, LOG_VERSION, Log, Record, Recorder};
-use crate::script::Script;
+use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
 use crate::skin_view::SkinView;
 use clem_anatomy::Scene;
-use clem_haptics::{Servo, ServoConfig, ServoStats, VirtualDevice, VirtualDeviceConfig};
+use clem_geom::DVec3;
+use clem_haptics::{
+    SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats, VirtualDevice, VirtualDeviceConfig,
+};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -32,6 +35,8 @@ pub struct HeadlessOptions {
     pub frame_hz: f64,
     /// Keep running this long after an outcome, s (the needle stays put).
     pub linger_s: f64,
+    /// Refuse a script whose plan lasts longer than this, s ([`MAX_DURATION_S`] by default).
+    pub max_duration_s: f64,
 }
 
 impl Default for HeadlessOptions {
@@ -43,6 +48,7 @@ impl Default for HeadlessOptions {
             device: VirtualDeviceConfig::default(),
             frame_hz: 60.0,
             linger_s: 0.1,
+            max_duration_s: MAX_DURATION_S,
         }
     }
 }
@@ -72,6 +78,11 @@ pub fn config_text(config: &SessionConfig) -> String {
 }
 
 /// Runs `script` on `scene` in real time.
+///
+/// A plan longer than `options.max_duration_s` is refused before anything starts. When writing
+/// the log fails mid-run, the servo's watchdog ramps the force to zero, the run stops (within
+/// [`FLUSH_EVERY`](crate::record::FLUSH_EVERY) and the ramp's duration of the failed write)
+/// and the error is [`SimError::Recording`].
 pub fn run_headless(
     scene: &Scene,
     script: &Script,
@@ -79,6 +90,7 @@ pub fn run_headless(
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
     let trajectory = script.plan(scene)?;
+    trajectory.check_duration(options.max_duration_s)?;
     let mechanics = config.skin;
     let header = Header {
         version: LOG_VERSION,
@@ -93,8 +105,12 @@ pub fn run_headless(
         Some(path) => Some(Recorder::start(path, &header, records_rx, summary_rx)?),
         None => None,
     };
-    let (field, mut view) = session_field(session, recorder.as_ref().map(|_| records_tx.clone()));
+    let (mut field, mut view) =
+        session_field(session, recorder.as_ref().map(|_| records_tx.clone()));
     drop(records_tx);
+    if let Some(r) = &recorder {
+        field.watch_recorder(r.failure_flag());
+    }
     let duration_s = trajectory.duration_s();
     let device = VirtualDevice::scripted_poses(
         VirtualDeviceConfig {
@@ -103,13 +119,17 @@ pub fn run_headless(
         },
         move |t| trajectory.at(t),
     );
-    let handle = Servo::spawn(device, field, options.servo)?;
+    let mut handle = Servo::spawn(device, field, options.servo)?;
     let frame = Duration::from_secs_f64(1.0 / options.frame_hz.clamp(1.0, 1000.0));
     let start = Instant::now();
     let mut frames = 0u64;
     let mut deform_us = Vec::new();
     let mut finished_at = None;
     while handle.is_running() {
+        if recorder.as_ref().is_some_and(Recorder::failed) {
+            wait_for_zero_force(&mut handle, options.servo.safety.ramp_down_s);
+            break;
+        }
         let snapshot = view.latest();
         let t = Instant::now();
         skin.update(&snapshot)?;
@@ -133,6 +153,8 @@ pub fn run_headless(
     let log = match recorder {
         Some(recorder) => {
             let path = recorder.path().to_path_buf();
+            // The recorder waits for this after the last record (a failed one has stopped and
+            // takes nothing).
             let _ = summary_tx.send(metrics.to_json());
             drop(summary_tx);
             recorder.finish()?;
@@ -150,6 +172,28 @@ pub fn run_headless(
         log,
         realtime_priority,
     })
+}
+
+/// Waits until the servo commands zero force with its watchdog stopped (the field reports
+/// stale inputs, so the watchdog ramps over `ramp_down_s`), at most the ramp and 50 ms.
+fn wait_for_zero_force(handle: &mut ServoHandle, ramp_down_s: f64) {
+    let ramp_s = if ramp_down_s.is_finite() && ramp_down_s > 0.0 {
+        ramp_down_s.min(1.0)
+    } else {
+        0.05
+    };
+    let deadline = Instant::now() + Duration::from_secs_f64(ramp_s + 0.05);
+    while handle.is_running() && Instant::now() < deadline {
+        let state = handle.state();
+        let stopped = matches!(
+            state.safety.mode,
+            SafetyMode::Stopped | SafetyMode::EmergencyStop
+        );
+        if stopped && state.force_n == DVec3::ZERO {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }
 
 /// Replays a log on `scene`: the recorded tool states and time steps through a new session

@@ -10,8 +10,13 @@
 //! - `{"kind":"aborted","n":…}` when the user or the safety layer stopped the session;
 //! - `{"kind":"summary",…}` with the metrics when the run ends normally.
 //!
-//! The recorder thread flushes at least every [`FLUSH_EVERY`], so a killed run leaves a log
-//! that reads back up to its last complete line; [`read_log`] ignores a torn last line.
+//! The recorder thread writes to the file whenever it has caught up with the records, and at
+//! least every [`FLUSH_EVERY`], so a killed run leaves a log that reads back up to its last
+//! complete line ([`read_log`] ignores a torn last line), and a failing write (a full disk) is
+//! seen within that time: the thread then stops, raises [`Recorder::failure_flag`] (which
+//! [`crate::SessionField::watch_recorder`] turns into stale inputs, so the servo's watchdog
+//! ramps the force to zero) and [`Recorder::finish`] returns [`SimError::Recording`] naming the
+//! file and the OS's cause.
 
 use crate::SimError;
 use crate::needle::NeedleEvent;
@@ -22,13 +27,17 @@ use glam::DQuat;
 use serde::{Deserialize, Serialize};
 use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The log format's version.
 pub const LOG_VERSION: u32 = 1;
 
-/// The longest a record waits in the recorder's buffer before it is flushed to the file.
-pub const FLUSH_EVERY: Duration = Duration::from_millis(50);
+/// The longest a record waits in the recorder's buffer before it is written to the file, when
+/// records keep coming (the buffer is written whenever the channel is momentarily empty, about
+/// every tick at the servo's rate): the longest before a failing write is seen.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(20);
 
 /// What identifies the scene and configuration of a recorded session.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -121,33 +130,45 @@ pub fn event_name(e: &NeedleEvent) -> String {
 pub struct Recorder {
     thread: Option<std::thread::JoinHandle<Result<u64, SimError>>>,
     path: PathBuf,
+    failed: Arc<AtomicBool>,
 }
 
 impl Recorder {
-    /// Creates `path` (truncating it), writes `header`, and starts the thread that writes every
-    /// record received from `records` until every sender is gone, then `summary` if one was
-    /// sent through [`Recorder::finish`].
+    /// Creates `path` (truncating it), writes `header` (a file that cannot take it is an error
+    /// here, before anything runs), and starts the thread that writes every record received
+    /// from `records` until every sender is gone, then waits for the summary sent on
+    /// `summary` (none when its sender is dropped unsent). On the first failed write the thread
+    /// raises [`Self::failure_flag`] and stops.
     pub fn start(
         path: &Path,
         header: &Header,
         records: Receiver<Record>,
         summary: Receiver<serde_json::Value>,
     ) -> Result<Self, SimError> {
-        let io = |e: std::io::Error| SimError::Io(format!("{}: {e}", path.display()));
-        let file = std::fs::File::create(path).map_err(io)?;
+        let failed = |cause: std::io::Error| SimError::Recording {
+            path: path.to_path_buf(),
+            cause,
+        };
+        let file = std::fs::File::create(path).map_err(failed)?;
         let mut out = std::io::BufWriter::new(file);
-        let line = serde_json::to_string(&Line::Header(header.clone()))
-            .map_err(|e| SimError::Io(e.to_string()))?;
-        writeln!(out, "{line}").map_err(io)?;
-        out.flush().map_err(io)?;
+        write_line(&mut out, &Line::Header(header.clone())).map_err(failed)?;
+        out.flush().map_err(failed)?;
+        let flag = Arc::new(AtomicBool::new(false));
+        let thread_flag = Arc::clone(&flag);
         let p = path.to_path_buf();
         let thread = std::thread::Builder::new()
             .name("clem-recorder".to_owned())
-            .spawn(move || write_loop(&p, out, &records, &summary))
-            .map_err(io)?;
+            .spawn(move || {
+                write_loop(&mut out, &records, &summary).map_err(|cause| {
+                    thread_flag.store(true, Ordering::Release);
+                    SimError::Recording { path: p, cause }
+                })
+            })
+            .map_err(failed)?;
         Ok(Self {
             thread: Some(thread),
             path: path.to_path_buf(),
+            failed: flag,
         })
     }
 
@@ -156,24 +177,44 @@ impl Recorder {
         &self.path
     }
 
-    /// Waits for the thread (after every record sender is dropped): the number of lines
-    /// written.
+    /// Whether a write to the log failed (the thread has stopped; [`Self::finish`] gives the
+    /// error).
+    pub fn failed(&self) -> bool {
+        self.failed.load(Ordering::Acquire)
+    }
+
+    /// The flag raised when a write fails, for the servo side
+    /// ([`crate::SessionField::watch_recorder`]).
+    pub fn failure_flag(&self) -> Arc<AtomicBool> {
+        Arc::clone(&self.failed)
+    }
+
+    /// Waits for the thread (after every record sender is dropped and the summary is sent or
+    /// its sender dropped): the number of lines written, or the write that failed.
     pub fn finish(mut self) -> Result<u64, SimError> {
         match self.thread.take().map(std::thread::JoinHandle::join) {
             Some(Ok(r)) => r,
-            Some(Err(_)) => Err(SimError::Io("the recorder thread panicked".to_owned())),
+            Some(Err(_)) => Err(SimError::Recording {
+                path: self.path.clone(),
+                cause: std::io::Error::other("the recorder thread panicked"),
+            }),
             None => Ok(0),
         }
     }
 }
 
+fn write_line(out: &mut impl Write, line: &Line) -> std::io::Result<()> {
+    let text = serde_json::to_string(line).map_err(std::io::Error::other)?;
+    writeln!(out, "{text}")
+}
+
+/// The recorder thread's work: every record, then the summary if one comes; the first write
+/// error ends it.
 fn write_loop(
-    path: &Path,
-    mut out: std::io::BufWriter<std::fs::File>,
+    out: &mut std::io::BufWriter<std::fs::File>,
     records: &Receiver<Record>,
     summary: &Receiver<serde_json::Value>,
-) -> Result<u64, SimError> {
-    let io = |e: std::io::Error| SimError::Io(format!("{}: {e}", path.display()));
+) -> std::io::Result<u64> {
     let mut lines = 1u64;
     let mut last_flush = Instant::now();
     loop {
@@ -195,25 +236,24 @@ fn write_loop(
                     },
                     Record::Aborted { n } => Line::Aborted { n },
                 };
-                let text = serde_json::to_string(&line).map_err(|e| SimError::Io(e.to_string()))?;
-                writeln!(out, "{text}").map_err(io)?;
+                write_line(out, &line)?;
                 lines += 1;
             }
             Err(RecvTimeoutError::Timeout) => {}
             Err(RecvTimeoutError::Disconnected) => break,
         }
-        if last_flush.elapsed() >= FLUSH_EVERY {
-            out.flush().map_err(io)?;
+        if records.is_empty() || last_flush.elapsed() >= FLUSH_EVERY {
+            out.flush()?;
             last_flush = Instant::now();
         }
     }
-    if let Ok(s) = summary.try_recv() {
-        let text =
-            serde_json::to_string(&Line::Summary(s)).map_err(|e| SimError::Io(e.to_string()))?;
-        writeln!(out, "{text}").map_err(io)?;
+    // The run's end: the summary comes after the last record sender is gone (or never, when
+    // its sender is dropped unsent).
+    if let Ok(s) = summary.recv() {
+        write_line(out, &Line::Summary(s))?;
         lines += 1;
     }
-    out.flush().map_err(io)?;
+    out.flush()?;
     Ok(lines)
 }
 
@@ -314,4 +354,61 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
     log.header =
         header.ok_or_else(|| bad(1, "no header line: not a clem session log".to_owned()))?;
     Ok(log)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header() -> Header {
+        Header {
+            version: LOG_VERSION,
+            scene: "builtin".to_owned(),
+            config: "test".to_owned(),
+        }
+    }
+
+    #[test]
+    fn the_summary_sent_after_the_last_record_is_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("session.jsonl");
+        let (tx, rx) = crossbeam_channel::bounded(4);
+        let (summary_tx, summary_rx) = crossbeam_channel::bounded(1);
+        let recorder = Recorder::start(&path, &header(), rx, summary_rx).unwrap();
+        tx.send(Record::Aborted { n: 7 }).unwrap();
+        drop(tx);
+        // The recorder sees the end of the records long before the summary comes.
+        std::thread::sleep(Duration::from_millis(100));
+        let summary = serde_json::json!({"outcome": "success"});
+        summary_tx.send(summary.clone()).unwrap();
+        assert_eq!(recorder.finish().unwrap(), 3);
+        let log = read_log(&path).unwrap();
+        assert_eq!(log.summary, Some(summary));
+        assert_eq!(log.aborted_at, Some(7));
+    }
+
+    #[test]
+    fn a_summary_sender_dropped_unsent_ends_the_log_without_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("session.jsonl");
+        let (tx, rx) = crossbeam_channel::bounded(4);
+        let (summary_tx, summary_rx) = crossbeam_channel::bounded(1);
+        let recorder = Recorder::start(&path, &header(), rx, summary_rx).unwrap();
+        drop(tx);
+        drop(summary_tx);
+        assert_eq!(recorder.finish().unwrap(), 1);
+        assert!(read_log(&path).unwrap().summary.is_none());
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_file_that_cannot_take_the_header_is_refused_at_start() {
+        let (_tx, rx) = crossbeam_channel::bounded(4);
+        let (_summary_tx, summary_rx) = crossbeam_channel::bounded(1);
+        let e = Recorder::start(Path::new("/dev/full"), &header(), rx, summary_rx).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "recording to /dev/full failed: No space left on device (os error 28)"
+        );
+    }
 }

@@ -35,6 +35,19 @@ pub const APPROACH_MM: f64 = 15.0;
 pub const TRAVEL_MM_S: f64 = 40.0;
 /// Pause at the end of every step, s.
 pub const DWELL_S: f64 = 0.2;
+/// The slowest a step may go, mm/s.
+pub const MIN_SPEED_MM_S: f64 = 0.01;
+/// The fastest a step may go, mm/s.
+pub const MAX_SPEED_MM_S: f64 = 500.0;
+/// The deepest a step may go past the skin, mm.
+pub const MAX_DEPTH_MM: f64 = 150.0;
+/// The largest coordinate or offset a script may give, mm (1 km).
+pub const MAX_COORDINATE_MM: f64 = 1e6;
+/// How far from the skin an insertion's or a palpation's entry may be, mm.
+pub const MAX_ENTRY_FROM_SKIN_MM: f64 = 50.0;
+/// The longest run a plan may last unless the caller allows more
+/// ([`Trajectory::check_duration`], `clem sim --max-duration-s`), s.
+pub const MAX_DURATION_S: f64 = 3600.0;
 
 /// A point of a script: a landmark name or coordinates in mm.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -84,6 +97,74 @@ pub struct Step {
     pub depth_mm: Option<f64>,
 }
 
+impl Step {
+    /// Every number of the step finite and in range: the speed within
+    /// [`MIN_SPEED_MM_S`]–[`MAX_SPEED_MM_S`], the depth within (0, [`MAX_DEPTH_MM`]], points and
+    /// offsets within ±[`MAX_COORDINATE_MM`]. The error names the field and its value.
+    fn check_numbers(&self) -> Result<(), String> {
+        if let Some(v) = self.speed_mm_s
+            && !(MIN_SPEED_MM_S..=MAX_SPEED_MM_S).contains(&v)
+        {
+            return Err(format!(
+                "speed_mm_s {} is outside {}–{} mm/s",
+                number(v),
+                number(MIN_SPEED_MM_S),
+                number(MAX_SPEED_MM_S)
+            ));
+        }
+        if let Some(d) = self.depth_mm
+            && !(d > 0.0 && d <= MAX_DEPTH_MM)
+        {
+            return Err(format!(
+                "depth_mm {} is outside (0, {}] mm",
+                number(d),
+                number(MAX_DEPTH_MM)
+            ));
+        }
+        let coordinates = |p: &Option<ScriptPoint>| match p {
+            Some(ScriptPoint::Coordinates(c)) => Some(*c),
+            _ => None,
+        };
+        for (name, value) in [
+            ("entry", coordinates(&self.entry)),
+            ("entry_offset_mm", self.entry_offset_mm),
+            ("aim", coordinates(&self.aim)),
+            ("aim_offset_mm", self.aim_offset_mm),
+        ] {
+            let Some(v) = value else { continue };
+            if !v.iter().all(|x| x.is_finite()) {
+                return Err(format!(
+                    "{name} {} has a coordinate that is not a finite number",
+                    point_text(v)
+                ));
+            }
+            if !v.iter().all(|x| x.abs() <= MAX_COORDINATE_MM) {
+                return Err(format!(
+                    "{name} {} mm has a coordinate beyond ±{} mm (1 km)",
+                    point_text(v),
+                    number(MAX_COORDINATE_MM)
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A number as a person writes it: `0.5`, `10000`, but `1e-300` and `1e300`, not hundreds of
+/// digits.
+fn number(v: f64) -> String {
+    if v == 0.0 || !v.is_finite() || (1e-4..1e9).contains(&v.abs()) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// `[x, y, z]` with [`number`]s.
+fn point_text(p: [f64; 3]) -> String {
+    format!("[{}, {}, {}]", number(p[0]), number(p[1]), number(p[2]))
+}
+
 /// A script: its steps.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -119,31 +200,8 @@ impl Script {
         }
         for (i, s) in script.steps.iter().enumerate() {
             let n = i + 1;
-            if let Some(v) = s.speed_mm_s
-                && !(v.is_finite() && v > 0.0 && v <= 200.0)
-            {
-                return Err(SimError::Script(format!(
-                    "step {n}: speed_mm_s must be within (0, 200], got {v}"
-                )));
-            }
-            if let Some(d) = s.depth_mm
-                && !(d.is_finite() && d > 0.0 && d <= 150.0)
-            {
-                return Err(SimError::Script(format!(
-                    "step {n}: depth_mm must be within (0, 150], got {d}"
-                )));
-            }
-            let finite = |o: &Option<[f64; 3]>| o.is_none_or(|v| v.iter().all(|x| x.is_finite()));
-            if !finite(&s.entry_offset_mm) || !finite(&s.aim_offset_mm) {
-                return Err(SimError::Script(format!(
-                    "step {n}: an offset is not finite"
-                )));
-            }
-            if let Some(ScriptPoint::Coordinates(p)) = &s.entry
-                && !p.iter().all(|x| x.is_finite())
-            {
-                return Err(SimError::Script(format!("step {n}: entry is not finite")));
-            }
+            s.check_numbers()
+                .map_err(|e| SimError::Script(format!("step {n}: {e}")))?;
             let needs_entry = matches!(s.action, Action::Insert | Action::Palpate);
             if needs_entry && s.entry.is_none() {
                 return Err(SimError::Script(format!(
@@ -175,7 +233,26 @@ impl Script {
                 Some(ScriptPoint::Coordinates(c)) => DVec3::from_array(*c),
                 None => return Err(SimError::Script(format!("step {n}: no {what}"))),
             };
-            Ok(base + offset.map_or(DVec3::ZERO, DVec3::from_array))
+            let p = base + offset.map_or(DVec3::ZERO, DVec3::from_array);
+            if p.is_finite() {
+                Ok(p)
+            } else {
+                Err(SimError::Script(format!(
+                    "step {n}: {what} is not a finite point ({p})"
+                )))
+            }
+        };
+        let near_skin = |entry: DVec3, n: usize| {
+            skin.nearest_point(entry, MAX_ENTRY_FROM_SKIN_MM)
+                .ok_or_else(|| {
+                    SimError::Script(format!(
+                        "step {n}: entry [{:.1}, {:.1}, {:.1}] mm is not within {} mm of the skin",
+                        entry.x,
+                        entry.y,
+                        entry.z,
+                        number(MAX_ENTRY_FROM_SKIN_MM)
+                    ))
+                })
         };
         let mut plan = Trajectory::default();
         let mut last_insert: Option<(DVec3, DVec3)> = None;
@@ -185,6 +262,7 @@ impl Script {
             match step.action {
                 Action::Insert => {
                     let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
+                    near_skin(entry, n)?;
                     let aim = point(&step.aim, &step.aim_offset_mm, n, "aim")?;
                     let axis = (aim - entry).try_normalize().ok_or_else(|| {
                         SimError::Script(format!("step {n}: entry and aim are the same point"))
@@ -208,10 +286,13 @@ impl Script {
                 }
                 Action::Palpate => {
                     let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
-                    let near = skin.nearest_point(entry, 50.0).ok_or_else(|| {
-                        SimError::Script(format!("step {n}: entry is not within 50 mm of the skin"))
-                    })?;
-                    let normal = triangle_normal(&scene.skin()?.mesh, near.triangle);
+                    let near = near_skin(entry, n)?;
+                    let normal = scene
+                        .skin()?
+                        .mesh
+                        .triangle_normal(near.triangle)
+                        .try_normalize()
+                        .unwrap_or(-NEEDLE_AXIS);
                     let q = orientation_for(-normal);
                     let above = near.point + normal * APPROACH_MM;
                     plan.travel_to(above, q, BUTTON_2);
@@ -224,13 +305,6 @@ impl Script {
         }
         Ok(plan)
     }
-}
-
-fn triangle_normal(mesh: &clem_geom::TriMesh, t: u32) -> DVec3 {
-    let [a, b, c] = mesh.triangles()[t as usize];
-    let p = mesh.positions();
-    let (a, b, c) = (p[a as usize], p[b as usize], p[c as usize]);
-    (b - a).cross(c - a).normalize_or(-NEEDLE_AXIS)
 }
 
 /// One straight move of the hand target.
@@ -306,6 +380,24 @@ impl Trajectory {
     /// The total duration, s.
     pub fn duration_s(&self) -> f64 {
         self.end().0
+    }
+
+    /// Refuses a trajectory that lasts longer than `max_duration_s` (a run of it would take
+    /// that long in real time): the error names the planned duration and
+    /// `--max-duration-s`, the option of `clem sim` that raises the limit
+    /// ([`MAX_DURATION_S`] by default).
+    pub fn check_duration(&self, max_duration_s: f64) -> Result<(), SimError> {
+        let d = self.duration_s();
+        if d <= max_duration_s {
+            return Ok(());
+        }
+        Err(SimError::Script(format!(
+            "the planned run lasts {d:.1} s ({:.2} h), longer than the {} s allowed; \
+             pass --max-duration-s {} (or more) to run it",
+            d / 3600.0,
+            number(max_duration_s),
+            d.ceil()
+        )))
     }
 
     /// Where the trajectory starts, mm.
@@ -385,6 +477,141 @@ mod tests {
             assert!(e.contains(needle), "{text:?}: {e}");
             assert!(!e.contains('\n'), "{e}");
         }
+    }
+
+    /// A closed box of skin, 100 mm a side, with an entry on its y = 0 face and a target
+    /// inside.
+    fn box_scene() -> Scene {
+        let p = (0..8)
+            .map(|c| {
+                DVec3::new(
+                    f64::from(c & 1),
+                    f64::from((c >> 1) & 1),
+                    f64::from((c >> 2) & 1),
+                ) * 100.0
+            })
+            .collect();
+        let t = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Scene {
+            name: "box".to_owned(),
+            tissues: vec![clem_anatomy::Tissue::new(
+                "skin",
+                clem_anatomy::TissueRole::Skin,
+                clem_geom::TriMesh::new(p, t).unwrap(),
+            )],
+            landmarks: vec![
+                ("insertion_site".to_owned(), DVec3::new(50.0, 0.0, 50.0)),
+                ("vein_target".to_owned(), DVec3::new(50.0, 30.0, 50.0)),
+            ],
+        }
+    }
+
+    fn insert(fields: &str) -> String {
+        format!(
+            "[[step]]\naction = 'insert'\nentry = 'insertion_site'\naim = 'vein_target'\n{fields}\n"
+        )
+    }
+
+    #[test]
+    fn numbers_out_of_range_are_refused_naming_the_step_and_field() {
+        let two_steps = |fields: &str| format!("{}{}", insert(""), insert(fields));
+        for (text, expected) in [
+            (
+                two_steps("speed_mm_s = 1e-300"),
+                "script: step 2: speed_mm_s 1e-300 is outside 0.01–500 mm/s",
+            ),
+            (
+                insert("speed_mm_s = 1e4"),
+                "script: step 1: speed_mm_s 10000 is outside 0.01–500 mm/s",
+            ),
+            (
+                insert("speed_mm_s = nan"),
+                "script: step 1: speed_mm_s NaN is outside 0.01–500 mm/s",
+            ),
+            (
+                insert("depth_mm = inf"),
+                "script: step 1: depth_mm inf is outside (0, 150] mm",
+            ),
+            (
+                "[[step]]\naction = 'insert'\nentry = 'insertion_site'\naim = [nan, 0, 0]\n"
+                    .to_owned(),
+                "script: step 1: aim [NaN, 0, 0] has a coordinate that is not a finite number",
+            ),
+            (
+                insert("entry_offset_mm = [0, -inf, 0]"),
+                "script: step 1: entry_offset_mm [0, -inf, 0] has a coordinate that is not a \
+                 finite number",
+            ),
+            (
+                insert("aim_offset_mm = [0, 0, 1e300]"),
+                "script: step 1: aim_offset_mm [0, 0, 1e300] mm has a coordinate beyond \
+                 ±1000000 mm (1 km)",
+            ),
+            (
+                "[[step]]\naction = 'palpate'\nentry = [nan, 1, 2]\n".to_owned(),
+                "script: step 1: entry [NaN, 1, 2] has a coordinate that is not a finite number",
+            ),
+        ] {
+            let e = Script::parse(&text).unwrap_err().to_string();
+            assert_eq!(e, expected, "{text}");
+        }
+        for speed in ["0.01", "500"] {
+            assert!(Script::parse(&insert(&format!("speed_mm_s = {speed}"))).is_ok());
+        }
+    }
+
+    #[test]
+    fn an_entry_far_from_the_skin_is_refused_when_planned() {
+        let scene = box_scene();
+        for (text, expected) in [
+            (
+                "[[step]]\naction = 'insert'\nentry = [1000000, 0, 0]\naim = 'vein_target'\n",
+                "script: step 1: entry [1000000.0, 0.0, 0.0] mm is not within 50 mm of the skin",
+            ),
+            (
+                &*format!(
+                    "{}[[step]]\naction = 'palpate'\nentry = 'insertion_site'\n\
+                     entry_offset_mm = [0, -60, 0]\n",
+                    insert("")
+                ),
+                "script: step 2: entry [50.0, -60.0, 50.0] mm is not within 50 mm of the skin",
+            ),
+        ] {
+            let script = Script::parse(text).unwrap();
+            assert_eq!(script.plan(&scene).unwrap_err().to_string(), expected);
+        }
+        let near = insert("entry_offset_mm = [0, -40, 0]");
+        assert!(Script::parse(&near).unwrap().plan(&scene).is_ok());
+    }
+
+    #[test]
+    fn a_plan_longer_than_allowed_is_refused_with_its_duration() {
+        // 15 mm of approach and 57 mm of depth at 0.01 mm/s: two hours and the dwells.
+        let slow = Script::parse(&insert("speed_mm_s = 0.01\ndepth_mm = 57"))
+            .unwrap()
+            .plan(&box_scene())
+            .unwrap();
+        let d = slow.duration_s();
+        assert!((d - (7200.0 + 2.0 * DWELL_S)).abs() < 1e-6, "{d}");
+        assert_eq!(
+            slow.check_duration(MAX_DURATION_S).unwrap_err().to_string(),
+            "script: the planned run lasts 7200.4 s (2.00 h), longer than the 3600 s allowed; \
+             pass --max-duration-s 7201 (or more) to run it"
+        );
+        assert!(slow.check_duration(7201.0).is_ok());
     }
 
     #[test]

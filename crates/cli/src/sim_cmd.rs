@@ -3,6 +3,7 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use clem_anatomy::{Scene, builtin_scene, default_cache_root, read_scene};
+use clem_sim::script::MAX_DURATION_S;
 use clem_sim::{HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_headless};
 use std::path::{Path, PathBuf};
 
@@ -18,18 +19,22 @@ pub struct SimArgs {
     /// The haptic device of the trainer: virtual (the mouse), udp:ADDR, openhaptics.
     #[arg(long, default_value = "virtual")]
     pub device: String,
-    /// The trainer's stereo mode: mono, anaglyph, side-by-side, top-bottom.
-    #[arg(long, default_value = "mono")]
-    pub stereo: String,
-    /// The trainer's skin opacity to start with, 0..1.
-    #[arg(long, default_value_t = 1.0)]
-    pub skin_opacity: f32,
+    /// The trainer's stereo mode: mono (when left out), anaglyph, side-by-side, top-bottom.
+    #[arg(long)]
+    pub stereo: Option<String>,
+    /// The trainer's skin opacity to start with, 0..1 (1 when left out).
+    #[arg(long)]
+    pub skin_opacity: Option<f32>,
     /// Run without a window, driving a virtual device by --script.
     #[arg(long)]
     pub headless: bool,
     /// The procedure script (TOML, `[[step]]` tables) for --headless.
     #[arg(long, requires = "headless")]
     pub script: Option<PathBuf>,
+    /// Allow a --headless run whose script plans more than this many seconds (3600 when left
+    /// out).
+    #[arg(long, requires = "headless", value_name = "S")]
+    pub max_duration_s: Option<f64>,
     /// Write the session log (session.jsonl) and the result (result.json) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -48,10 +53,11 @@ impl SimArgs {
             scene: None,
             ct: None,
             device: "virtual".to_owned(),
-            stereo: "mono".to_owned(),
-            skin_opacity: 1.0,
+            stereo: None,
+            skin_opacity: None,
             headless: false,
             script: None,
+            max_duration_s: None,
             out: None,
             replay: None,
             json: false,
@@ -74,10 +80,22 @@ pub fn load_scene(scene: Option<&Path>) -> Result<(Scene, String)> {
 /// Runs `clem sim --headless` or `clem sim --replay`; the window is `clem-app`'s.
 pub fn run(args: &SimArgs) -> Result<()> {
     if let Some(log) = &args.replay {
+        refuse_window_options(args, "--replay", "the recorded tool states are replayed")?;
+        if let Some(out) = &args.out {
+            bail!(
+                "--out {} has no effect with --replay (a replay writes nothing); leave it out",
+                out.display()
+            );
+        }
         return run_replay(args, log);
     }
     if !args.headless {
         return run_window(args);
+    }
+    refuse_window_options(args, "--headless", "the script drives a virtual device")?;
+    let max_duration_s = args.max_duration_s.unwrap_or(MAX_DURATION_S);
+    if !(max_duration_s.is_finite() && max_duration_s > 0.0) {
+        bail!("--max-duration-s {max_duration_s}: must be a positive number of seconds");
     }
     let Some(script_path) = &args.script else {
         bail!("clem sim --headless needs --script FILE.toml");
@@ -89,6 +107,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     // Checked before anything starts, so a bad script is one clear line.
     script
         .plan(&scene)
+        .and_then(|plan| plan.check_duration(max_duration_s))
         .with_context(|| script_path.display().to_string())?;
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
@@ -96,6 +115,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let options = HeadlessOptions {
         log: args.out.as_ref().map(|o| o.join("session.jsonl")),
         scene_label: label,
+        max_duration_s,
         ..HeadlessOptions::default()
     };
     let result = run_headless(&scene, &script, SessionConfig::shipped()?, &options)?;
@@ -113,30 +133,48 @@ pub fn run(args: &SimArgs) -> Result<()> {
     Ok(())
 }
 
+/// `--device` as the trainer reads it.
+fn parse_device(device: &str) -> Result<clem_app::DeviceChoice> {
+    device
+        .parse()
+        .map_err(|e| anyhow::anyhow!("--device '{device}': {e}"))
+}
+
+/// Refuses the trainer window's options in a run without a window (`mode`: `--headless` or
+/// `--replay`; `device_note`: why its device is not the user's).
+fn refuse_window_options(args: &SimArgs, mode: &str, device_note: &str) -> Result<()> {
+    if parse_device(&args.device)? != clem_app::DeviceChoice::Virtual {
+        bail!(
+            "--device {} has no effect with {mode} ({device_note}); leave it out",
+            args.device
+        );
+    }
+    if args.stereo.is_some() {
+        bail!("--stereo has no effect with {mode} (no window); leave it out");
+    }
+    if args.skin_opacity.is_some() {
+        bail!("--skin-opacity has no effect with {mode} (no window); leave it out");
+    }
+    Ok(())
+}
+
 /// Opens the trainer window.
 pub fn run_window(args: &SimArgs) -> Result<()> {
-    let device: clem_app::DeviceChoice = args
-        .device
-        .parse()
-        .map_err(|e| anyhow::anyhow!("--device '{}': {e}", args.device))?;
-    let stereo = clem_render::StereoMode::parse(&args.stereo).with_context(|| {
-        format!(
-            "--stereo '{}': expected mono, anaglyph, side-by-side or top-bottom",
-            args.stereo
-        )
+    let device = parse_device(&args.device)?;
+    let stereo_name = args.stereo.as_deref().unwrap_or("mono");
+    let stereo = clem_render::StereoMode::parse(stereo_name).with_context(|| {
+        format!("--stereo '{stereo_name}': expected mono, anaglyph, side-by-side or top-bottom")
     })?;
-    if !(0.0..=1.0).contains(&args.skin_opacity) {
-        bail!(
-            "--skin-opacity {}: must be within 0 to 1",
-            args.skin_opacity
-        );
+    let skin_opacity = args.skin_opacity.unwrap_or(1.0);
+    if !(0.0..=1.0).contains(&skin_opacity) {
+        bail!("--skin-opacity {skin_opacity}: must be within 0 to 1");
     }
     clem_app::run_trainer(clem_app::TrainerOptions {
         scene: args.scene.clone(),
         ct: args.ct.clone(),
         device,
         stereo,
-        skin_opacity: args.skin_opacity,
+        skin_opacity,
         ..clem_app::TrainerOptions::default()
     })
 }
@@ -203,19 +241,18 @@ fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
         .with_context(|| path.display().to_string())?;
     let mut json = metrics.to_json();
     let recomputed = metrics.to_json();
-    let matches = log.summary.as_ref().map(|s| {
-        let differing: Vec<&String> = recomputed
+    // The summary keys whose recomputed value differs from the recorded one (`None`: the log
+    // has no summary).
+    let differing: Option<Vec<&str>> = log.summary.as_ref().map(|s| {
+        recomputed
             .as_object()
             .into_iter()
             .flatten()
             .filter(|(k, v)| s.get(k.as_str()) != Some(v))
-            .map(|(k, _)| k)
-            .collect();
-        if !differing.is_empty() {
-            eprintln!("replay differs from the recorded summary in: {differing:?}");
-        }
-        differing.is_empty()
+            .map(|(k, _)| k.as_str())
+            .collect()
     });
+    let matches = differing.as_ref().map(Vec::is_empty);
     json["ticks"] = serde_json::json!(log.ticks.len());
     json["truncated"] = serde_json::json!(log.truncated);
     json["gaps"] = serde_json::json!(log.gaps);
@@ -242,5 +279,12 @@ fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
             None => println!("the log has no summary (the run did not end normally)"),
         }
     }
-    Ok(())
+    match differing {
+        Some(keys) if !keys.is_empty() => bail!(
+            "{}: the replay differs from the recorded summary in: {}",
+            path.display(),
+            keys.join(", ")
+        ),
+        _ => Ok(()),
+    }
 }

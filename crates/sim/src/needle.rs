@@ -13,11 +13,23 @@
 //! - at a membrane (fascia, vessel wall, pleura) met at depth `b`: `F = k_b · (s − b)` until it
 //!   reaches the tissue's puncture force, when the tip breaks through (`cut = s`); bone never
 //!   gives way;
-//! - cutting into new tissue: the tip tissue's cutting force;
+//!   While a membrane tents, the tip is still in the tissue before it: that tissue's cutting
+//!   force goes on and the tissue behind the membrane counts only once the membrane has given
+//!   way, so the force has no drop before the real pop;
+//! - cutting into new tissue: the tip tissue's cutting force, faded in over the last
+//!   [`NeedleModel::cutting_band_mm`] before the cutting front;
 //! - along the shaft: the friction of every tissue it lies in, per mm (precomputed per mm of
-//!   depth when the axis is set).
+//!   depth when the axis is set);
+//! - axial damping [`NeedleModel::axial_damping_n_s_per_m`].
 //!
-//! Friction and cutting oppose the axial velocity, scaled by `tanh(v / v0)`.
+//! Friction and cutting are rendered as an elastoplastic contact (Hayward & Armstrong's
+//! presliding spring): the shaft is stuck to the tissue at an anchor and resists with
+//! `K_a · (s − anchor)` until that reaches the static limit (`static_friction_ratio` × the
+//! kinetic one), then slides with the anchor at the kinetic limit (friction + cutting going
+//! in, friction coming out). The force depends on position, not on the sign of a measured
+//! velocity, so a needle held still stays held (up to the static limit) and quiet (position
+//! noise of 0.01 mm changes it by 0.005 N), with no flip of the force when the velocity
+//! estimate crosses zero.
 
 use crate::layers::{Layers, MAX_DEPTH_MM, TissueIndex};
 use crate::tissue::NeedleModel;
@@ -142,6 +154,11 @@ pub struct Needle {
     /// (a prefix sum of the friction per mm, `MAX_DEPTH_MM + 1` entries).
     friction_to_mm: Vec<f64>,
     cut_mm: f64,
+    /// Where the shaft is stuck to the tissue along the axis, mm of depth (the elastoplastic
+    /// friction's anchor).
+    anchor_mm: f64,
+    /// Whether the shaft slides (kinetic limit) rather than sticks (static limit).
+    sliding: bool,
     bone_reported: bool,
     /// The next tick checks that the tip is still on the axis (set by a safety trip).
     recheck_axis: bool,
@@ -165,6 +182,8 @@ impl Needle {
             layers: Layers::with_capacity(),
             friction_to_mm: Vec::with_capacity(MAX_DEPTH_MM as usize + 2),
             cut_mm: 0.0,
+            anchor_mm: 0.0,
+            sliding: false,
             bone_reported: false,
             recheck_axis: false,
         }
@@ -276,10 +295,13 @@ impl Needle {
             return NeedleOutput::default();
         }
         let resist = self.skin_stiffness_n_per_mm * depth;
-        let skin = self.model.tissue(TissueRole::Skin);
+        let skin = *self.model.tissue(TissueRole::Skin);
         if resist >= skin.puncture_n {
             self.puncture(index, contact_mm, axis, normal);
             self.cut_mm = depth;
+            // Through the skin and sliding in: the contact starts at the kinetic limit.
+            self.anchor_mm = depth - skin.cutting_n / self.presliding_stiffness();
+            self.sliding = true;
             return NeedleOutput {
                 axial_n: -resist,
                 force_n: -resist * axis,
@@ -334,6 +356,38 @@ impl Needle {
         below + (above - below) * (s - whole as f64)
     }
 
+    /// The presliding stiffness, N/mm (positive).
+    fn presliding_stiffness(&self) -> f64 {
+        let k = self.model.presliding_stiffness_n_per_mm;
+        if k.is_finite() && k > 0.0 { k } else { 1.0 }
+    }
+
+    /// The elastoplastic friction contact at depth `s` with kinetic limits `forward_n` (going
+    /// in) and `backward_n` (coming out), N ≥ 0; returns the resisting force along the axis, N
+    /// (positive resists insertion). Moves the anchor when the contact slides.
+    fn elastoplastic(&mut self, s: f64, forward_n: f64, backward_n: f64) -> f64 {
+        let k = self.presliding_stiffness();
+        let stick = if self.sliding {
+            1.0
+        } else {
+            self.model.static_friction_ratio.max(1.0)
+        };
+        let spring = k * (s - self.anchor_mm);
+        let (hi, lo) = (forward_n * stick, -backward_n * stick);
+        if spring > hi || spring < lo {
+            let limit = if spring > hi { forward_n } else { -backward_n };
+            self.anchor_mm = s - limit / k;
+            self.sliding = true;
+            limit
+        } else {
+            if self.sliding && spring < forward_n && spring > -backward_n {
+                // The tip stopped or turned: the shaft sticks again.
+                self.sliding = false;
+            }
+            spring
+        }
+    }
+
     fn inserted(
         &mut self,
         index: &TissueIndex,
@@ -370,10 +424,10 @@ impl Needle {
             return NeedleOutput::default();
         };
         let v_axial = velocity_mm_s.dot(axis.direction);
-        let scale = (v_axial / self.model.velocity_scale_mm_s).tanh();
-        let mut resist = self.shaft_friction_n(s.min(self.cut_mm)) * scale;
-        let cutting = s > self.cut_mm;
-        if cutting {
+        // The membrane (or bone) the tip presses on, if any, and its tenting force.
+        let mut tent_n = 0.0;
+        let mut pressing = None;
+        if s > self.cut_mm {
             match self
                 .layers
                 .next_membrane(self.cut_mm - 1e-9, s, &self.model)
@@ -390,25 +444,29 @@ impl Needle {
                         }));
                     } else {
                         self.cut_mm = boundary;
+                        pressing = Some(boundary);
+                        tent_n = tent.max(0.0);
                         if role == TissueRole::Bone && !self.bone_reported {
                             self.bone_reported = true;
                             event = event.or(Some(NeedleEvent::BoneContact { depth_mm: s }));
                         }
                     }
-                    resist += tent.min(tissue.puncture_n.max(0.0));
                 }
-                None => {
-                    self.cut_mm = s;
-                }
+                None => self.cut_mm = s,
             }
         }
-        let tip_tissue = self.layers.role_at(s, &self.model);
-        if cutting
-            && v_axial > 0.0
-            && let Some(role) = tip_tissue
-        {
-            resist += self.model.tissue(role).cutting_n * scale;
-        }
+        // While a membrane tents, the tip is still in the tissue before it.
+        let tip_tissue = self
+            .layers
+            .role_at(pressing.map_or(s, |b| b - 1e-6), &self.model);
+        let tip_depth = pressing.unwrap_or(s);
+        let band = self.model.cutting_band_mm.max(1e-6);
+        let at_front = ((tip_depth - (self.cut_mm - band)) / band).clamp(0.0, 1.0);
+        let cutting_n = tip_tissue.map_or(0.0, |r| self.model.tissue(r).cutting_n) * at_front;
+        let friction_n = self.shaft_friction_n(s.min(self.cut_mm));
+        let contact_n = self.elastoplastic(s, friction_n + cutting_n, friction_n);
+        let damping_n = self.model.axial_damping_n_s_per_m.max(0.0) * v_axial * 1e-3;
+        let resist = contact_n + tent_n + damping_n;
         let f = self.lateral.force(&axis, tip_mm, velocity_mm_s, -resist);
         NeedleOutput {
             force_n: f.force_n,

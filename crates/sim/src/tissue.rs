@@ -37,15 +37,34 @@ pub struct NeedleTissue {
     pub friction_n_per_mm: f64,
 }
 
-/// The needle's tissue table: one [`NeedleTissue`] per role, and the speed below which
-/// friction and cutting fade (so a resting needle is not pushed, and the force has no jump at
-/// zero speed).
+/// The needle's tissue table: one [`NeedleTissue`] per role, and how friction and cutting are
+/// rendered along the axis (see [`crate::needle`]: an elastoplastic contact, stuck until the
+/// static limit, sliding at the kinetic one).
 #[derive(Debug, Clone, PartialEq)]
 pub struct NeedleModel {
     /// Per role, in the order of [`TissueRole::ALL`].
     pub tissues: [NeedleTissue; 7],
-    /// Friction and cutting scale with `tanh(v / this)`, mm/s.
-    pub velocity_scale_mm_s: f64,
+    /// Stiffness of the shaft's stuck contact with the tissue before it slides, N/mm (the
+    /// presliding spring of Hayward & Armstrong, "A new computational model of friction applied
+    /// to haptic rendering", ISER 1999). 0.5 N/mm is half the Geomagic Touch's renderable
+    /// stiffness (1.02 N/mm on its stiffest-safe axis, 3D Systems data sheet) and makes the
+    /// Touch's position noise (one count, 0.055 mm) a force noise under 0.03 N; a held needle
+    /// then gives by friction / 0.5 N/mm (about 1 mm at 0.5 N) before it slides, which is of
+    /// the order of the tissue's own give around a held needle.
+    pub presliding_stiffness_n_per_mm: f64,
+    /// The static (breakaway) friction over the kinetic, ≥ 1. Okamura et al. 2004 model the
+    /// shaft friction with a Karnopp model whose stuck band holds up to the static level; 1.2 is
+    /// chosen here (no measured ratio for these tissues), enough that a held needle breaks away
+    /// with a small, felt step and then slides.
+    pub static_friction_ratio: f64,
+    /// Damping of the needle's axial motion while inserted, N·s/m (force `b · v / 1000`). With
+    /// the presliding spring K = 0.5 N/mm at T = 1 ms, the passivity bound of Colgate & Schenkel
+    /// (1997) asks for b > K·T/2 = 0.25 N·s/m; 0.5 N·s/m keeps a factor 2.
+    pub axial_damping_n_s_per_m: f64,
+    /// Over this last stretch before the cutting front, mm, the cutting force fades in with the
+    /// tip's depth, so that a tip held at the front (with a device's position noise of
+    /// hundredths of a mm) is not switched between cutting and not.
+    pub cutting_band_mm: f64,
     /// Skin thickness, mm: inside the body, the first this many mm below the skin surface are
     /// skin; deeper tissue that no tissue mesh claims is treated as muscle.
     pub skin_thickness_mm: f64,
@@ -75,7 +94,10 @@ impl Default for NeedleModel {
                 t(1.0, 0.35, 0.2, 0.010),
                 t(0.6, 0.25, 0.1, 0.005),
             ],
-            velocity_scale_mm_s: 1.0,
+            presliding_stiffness_n_per_mm: 0.5,
+            static_friction_ratio: 1.2,
+            axial_damping_n_s_per_m: 0.5,
+            cutting_band_mm: 0.5,
             skin_thickness_mm: 2.0,
             redirect_depth_mm: 4.0,
             redirect_angle_deg: 5.0,

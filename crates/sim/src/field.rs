@@ -125,6 +125,13 @@ impl ForceField for SessionField {
         out.force_n
     }
 
+    fn restart_contact(&mut self) {
+        self.session.restart_contact();
+        self.send(Record::ContactRestart {
+            n: self.session.snapshot().tick + 1,
+        });
+    }
+
     /// False once the recorder watched by [`SessionField::watch_recorder`] failed.
     fn inputs_fresh(&self) -> bool {
         self.recorder_failed

@@ -206,9 +206,14 @@ pub fn replay(scene: &Scene, log: &Log, config: SessionConfig) -> Result<Metrics
         ));
     }
     let mut session = Session::new(scene, config)?;
+    let mut restarts = log.contact_restarts.iter().peekable();
     for (i, (tool, dt)) in log.ticks.iter().enumerate() {
-        if log.aborted_at == Some(i as u64 + 1) {
+        let n = i as u64 + 1;
+        if log.aborted_at == Some(n) {
             session.abort();
+        }
+        while restarts.next_if(|&&r| r <= n).is_some() {
+            session.restart_contact();
         }
         session.tick(tool, *dt);
     }

@@ -81,6 +81,11 @@ pub enum Record {
         /// The event.
         event: NeedleEvent,
     },
+    /// The servo's safety tripped and the session restarted its contact before tick `n`.
+    ContactRestart {
+        /// The first tick run after the restart.
+        n: u64,
+    },
 }
 
 #[derive(Serialize, Deserialize)]
@@ -101,6 +106,9 @@ enum Line {
         event: String,
     },
     Aborted {
+        n: u64,
+    },
+    Restart {
         n: u64,
     },
     Summary(serde_json::Value),
@@ -235,6 +243,7 @@ fn write_loop(
                         event: event_name(&event),
                     },
                     Record::Aborted { n } => Line::Aborted { n },
+                    Record::ContactRestart { n } => Line::Restart { n },
                 };
                 write_line(out, &line)?;
                 lines += 1;
@@ -270,6 +279,8 @@ pub struct Log {
     pub summary: Option<serde_json::Value>,
     /// The tick from which the session ran aborted, if it was.
     pub aborted_at: Option<u64>,
+    /// The ticks before which the session restarted its contact (safety trips), in order.
+    pub contact_restarts: Vec<u64>,
     /// Whether the last line was torn (a killed run), and skipped.
     pub truncated: bool,
     /// Missing tick numbers (records the recorder could not keep up with).
@@ -299,6 +310,7 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
         events: Vec::new(),
         summary: None,
         aborted_at: None,
+        contact_restarts: Vec::new(),
         truncated: false,
         gaps: 0,
     };
@@ -348,6 +360,7 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
             }
             Line::Event { t, event } => log.events.push((t, event)),
             Line::Aborted { n } => log.aborted_at = Some(n),
+            Line::Restart { n } => log.contact_restarts.push(n),
             Line::Summary(s) => log.summary = Some(s),
         }
     }
@@ -376,15 +389,17 @@ mod tests {
         let (summary_tx, summary_rx) = crossbeam_channel::bounded(1);
         let recorder = Recorder::start(&path, &header(), rx, summary_rx).unwrap();
         tx.send(Record::Aborted { n: 7 }).unwrap();
+        tx.send(Record::ContactRestart { n: 9 }).unwrap();
         drop(tx);
         // The recorder sees the end of the records long before the summary comes.
         std::thread::sleep(Duration::from_millis(100));
         let summary = serde_json::json!({"outcome": "success"});
         summary_tx.send(summary.clone()).unwrap();
-        assert_eq!(recorder.finish().unwrap(), 3);
+        assert_eq!(recorder.finish().unwrap(), 4);
         let log = read_log(&path).unwrap();
         assert_eq!(log.summary, Some(summary));
         assert_eq!(log.aborted_at, Some(7));
+        assert_eq!(log.contact_restarts, [9]);
     }
 
     #[test]

@@ -12,6 +12,7 @@ use clem_haptics::{
     Capabilities, DeviceError, HapticDevice, SafetyMode, ServoConfig, ServoCore, ToolState,
 };
 use clem_sim::needle::orientation_for;
+use clem_sim::record::Record;
 use clem_sim::{Session, SessionConfig, field::session_field};
 use glam::DQuat;
 
@@ -54,7 +55,8 @@ fn a_tenting_needle_lets_go_of_its_contact_point_through_a_pose_jump() {
     let aim = scene.landmark(landmark::VEIN_TARGET).unwrap();
     let axis = (aim - entry).normalize();
     let session = Session::new(&scene, SessionConfig::shipped().unwrap()).unwrap();
-    let (mut field, mut view) = session_field(session, None);
+    let (tx, records) = crossbeam_channel::unbounded();
+    let (mut field, mut view) = session_field(session, Some(tx));
     // Approach at 5 mm/s from 5 mm outside to 0.4 mm past the skin (tenting: the skin
     // punctures at 1 N or more), hold, then jump to 0.4 mm past the skin 30 mm away (along
     // the skin) along the same axis, and stay there.
@@ -114,6 +116,27 @@ fn a_tenting_needle_lets_go_of_its_contact_point_through_a_pose_jump() {
         (rest - elsewhere).length() < 2.0 && (rest - entry).length() > 20.0,
         "the contact point is where the tool is now: {rest}, not at the entry {entry}"
     );
+    // The log holds the restart: replaying its records gives the same force on every tick.
+    let mut replayed = Session::new(&scene, SessionConfig::shipped().unwrap()).unwrap();
+    let mut restarts = 0;
+    for record in records.try_iter() {
+        match record {
+            Record::ContactRestart { .. } => {
+                restarts += 1;
+                replayed.restart_contact();
+            }
+            Record::Tick(t) => {
+                assert_eq!(
+                    replayed.tick(&t.tool, t.dt_s).force_n,
+                    t.force_n,
+                    "tick {}",
+                    t.n
+                );
+            }
+            _ => {}
+        }
+    }
+    assert_eq!(restarts, 1);
 }
 #[test]
 fn an_inserted_needle_off_its_axis_after_a_trip_is_withdrawn_and_on_it_stays_in() {

@@ -51,7 +51,7 @@ fn bridge_streams_forces_back_and_stops_safely_when_the_peer_goes_away() {
     let counters = device.counters();
     let mut handle = Servo::spawn(device, floor, ServoConfig::default()).unwrap();
 
-    let child = Command::new(DRIVER)
+    let mut child = Command::new(DRIVER)
         .args([
             "--clem",
             &addr.to_string(),
@@ -66,14 +66,28 @@ fn bridge_streams_forces_back_and_stops_safely_when_the_peer_goes_away() {
         .spawn()
         .unwrap();
 
-    // While the driver runs: fresh states, pressing into the floor, a force pushing back.
+    // While the driver runs: fresh states, pressing into the floor, a force pushing back, and
+    // the handle at rest where its hand (0.5 N/mm toward 10 mm into the skin) and the 0.5 N/mm
+    // floor balance, 5 mm into the skin (without the force it would rest 10 mm in).
     let start = Instant::now();
     let mut saw_contact_force = false;
+    let mut saw_rest_on_floor = false;
     let mut max_force: f64 = 0.0;
-    while start.elapsed() < Duration::from_millis(1300) {
+    while child.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the driver hangs"
+        );
         let s = handle.state();
         if s.device_error.is_none() && s.force_n.z > 0.2 {
             saw_contact_force = true;
+        }
+        let v = s.tool.velocity_mm_s.unwrap_or_default().z;
+        if s.device_error.is_none()
+            && (s.tool.position_mm.z - (SKIN_Z_MM - 5.0)).abs() < 0.5
+            && v.abs() < 2.0
+        {
+            saw_rest_on_floor = true;
         }
         max_force = max_force.max(s.force_n.length());
         std::thread::sleep(Duration::from_millis(2));
@@ -99,19 +113,10 @@ fn bridge_streams_forces_back_and_stops_safely_when_the_peer_goes_away() {
     assert!(sent > 500.0, "{line}");
     assert!(received > 100.0, "forces came back: {line}");
     assert!(driver_max > 0.2 && driver_max <= 3.3 + 1e-9, "{line}");
-    // The driver's handle was held up by the force: its hand (0.5 N/mm toward 10 mm into the
-    // skin) against the 0.5 N/mm floor settles 5 mm into it.
-    let z_final = line
-        .split("\"final_position_mm\":[")
-        .nth(1)
-        .and_then(|r| r.split(']').next())
-        .and_then(|r| r.split(',').nth(2))
-        .map(|z| z.parse::<f64>().unwrap())
-        .unwrap();
-    assert!(
-        (z_final - (SKIN_Z_MM - 5.0)).abs() < 0.5,
-        "the floor held the handle up: z = {z_final}"
-    );
+    // The driver's handle was held up by the force. Seen by clem, not in the driver's final
+    // pose: on a loaded machine a stall near the end stops the forces and the driver, rightly,
+    // lets go.
+    assert!(saw_rest_on_floor, "the floor held the handle up: {line}");
 
     // The peer is gone: the device goes stale and the force ramps to zero.
     let stopped_at = Instant::now();
@@ -196,10 +201,24 @@ fn an_intruder_with_sequence_max_cannot_take_the_force_stream_from_the_owner() {
     let handle = Servo::spawn(device, push, ServoConfig::default()).unwrap();
     let (owner, intruder) = (peer_socket(), peer_socket());
     let (mut to_owner, mut to_intruder) = (Vec::new(), Vec::new());
-    // The outside tester's attack: the owner streams at about 1 kHz, the intruder resends a
-    // pose with sequence 2^64 − 1 every 20 ms.
-    let start = Instant::now();
     let (mut owner_sent, mut intruder_sent) = (0u64, 0u64);
+    // The owner's stream first, until its forces come back (a loaded machine may start the
+    // servo thread late).
+    let established = Instant::now();
+    while to_owner.is_empty() {
+        assert!(
+            established.elapsed() < Duration::from_secs(5),
+            "no force came back"
+        );
+        owner_sent += 1;
+        owner.send_to(&pose(owner_sent), to).unwrap();
+        std::thread::sleep(Duration::from_millis(1));
+        drain_forces(&owner, &mut to_owner);
+    }
+    let (sent_before, got_before) = (owner_sent, to_owner.len());
+    // The outside tester's attack for 1 s: the owner streams at about 1 kHz, the intruder
+    // resends a pose with sequence 2^64 − 1 every 20 ms.
+    let start = Instant::now();
     let mut next_intrusion = start + Duration::from_millis(50);
     while start.elapsed() < Duration::from_secs(1) {
         owner_sent += 1;
@@ -213,6 +232,7 @@ fn an_intruder_with_sequence_max_cannot_take_the_force_stream_from_the_owner() {
         drain_forces(&intruder, &mut to_intruder);
         std::thread::sleep(Duration::from_millis(1));
     }
+    let (sent_during, got_during) = (owner_sent - sent_before, to_owner.len() - got_before);
     // The owner has stopped: its stale notice, then nothing; the intruder still gets nothing.
     std::thread::sleep(Duration::from_millis(300));
     drain_forces(&owner, &mut to_owner);
@@ -245,11 +265,11 @@ fn an_intruder_with_sequence_max_cannot_take_the_force_stream_from_the_owner() {
         "every intruder datagram that arrived was counted: {c:?}, lost {lost}"
     );
     // The owner's forces kept flowing (the tester's driver got 316 of about 2000 under this
-    // attack): at least half as many as it sent poses, nearly all that clem sent.
+    // attack): during the attack at least half as many as it sent poses; overall nearly all
+    // that clem sent.
     assert!(
-        to_owner.len() as u64 * 2 >= owner_sent,
-        "{}",
-        to_owner.len()
+        got_during as u64 * 2 >= sent_during,
+        "{got_during} forces for {sent_during} poses"
     );
     assert!(
         to_owner.len() as u64 * 10 >= c.sent * 9,
@@ -273,9 +293,15 @@ fn a_peer_that_stops_gets_one_stale_notice_and_then_no_more_forces() {
     let handle = Servo::spawn(device, push, ServoConfig::default()).unwrap();
     let owner = peer_socket();
     let mut streaming = Vec::new();
+    // Stream until 200 forces have come back (a loaded machine may start the servo late).
     let start = Instant::now();
     let mut seq = 0;
-    while start.elapsed() < Duration::from_millis(300) {
+    while streaming.len() < 200 {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "forces: {}",
+            streaming.len()
+        );
         drain_forces(&owner, &mut streaming);
         seq += 1;
         owner.send_to(&pose(seq), to).unwrap();
@@ -312,7 +338,12 @@ fn a_peer_that_stops_gets_one_stale_notice_and_then_no_more_forces() {
         after.len()
     );
 
-    assert!(streaming.len() > 100, "forces flowed: {}", streaming.len());
+    assert!(streaming.iter().all(|(_, f)| f.flags == 0));
+    let fresh = streaming.last().unwrap().1.force_n.z;
+    assert!(
+        fresh > 0.5,
+        "a fresh stream carries the field's 1 N (faded in): {fresh}"
+    );
     let notice_at = notice_at.expect("no stale notice");
     let (last_at, last) = *after.last().unwrap();
     assert_eq!(

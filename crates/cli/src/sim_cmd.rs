@@ -4,7 +4,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use clem_anatomy::{Scene, builtin_scene, default_cache_root, read_scene};
 use clem_sim::script::MAX_DURATION_S;
-use clem_sim::{HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_headless};
+use clem_sim::{
+    HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_driven, run_headless,
+};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `clem sim`.
@@ -25,9 +27,18 @@ pub struct SimArgs {
     /// The trainer's skin opacity to start with, 0..1 (1 when left out).
     #[arg(long)]
     pub skin_opacity: Option<f32>,
-    /// Run without a window, driving a virtual device by --script.
+    /// Run without a window: a virtual device driven by --script, or the --device given (a
+    /// driver moves the tool) for --duration-s.
     #[arg(long)]
     pub headless: bool,
+    /// How long a --headless run with a real --device lasts, s.
+    #[arg(
+        long,
+        requires = "headless",
+        conflicts_with = "script",
+        value_name = "S"
+    )]
+    pub duration_s: Option<f64>,
     /// The procedure script (TOML, `[[step]]` tables) for --headless.
     #[arg(long, requires = "headless")]
     pub script: Option<PathBuf>,
@@ -56,6 +67,7 @@ impl SimArgs {
             stereo: None,
             skin_opacity: None,
             headless: false,
+            duration_s: None,
             script: None,
             max_duration_s: None,
             out: None,
@@ -92,13 +104,20 @@ pub fn run(args: &SimArgs) -> Result<()> {
     if !args.headless {
         return run_window(args);
     }
-    refuse_window_options(args, "--headless", "the script drives a virtual device")?;
     let max_duration_s = args.max_duration_s.unwrap_or(MAX_DURATION_S);
     if !(max_duration_s.is_finite() && max_duration_s > 0.0) {
         bail!("--max-duration-s {max_duration_s}: must be a positive number of seconds");
     }
+    let device = parse_device(&args.device)?;
+    if device != clem_app::DeviceChoice::Virtual || args.duration_s.is_some() {
+        return run_driven_cli(args, &device, max_duration_s);
+    }
+    refuse_window_options(args, "--headless", "the script drives a virtual device")?;
     let Some(script_path) = &args.script else {
-        bail!("clem sim --headless needs --script FILE.toml");
+        bail!(
+            "clem sim --headless needs --script FILE.toml (or --device udp:ADDR --duration-s S \
+             for a run a driver moves)"
+        );
     };
     let text = std::fs::read_to_string(script_path)
         .with_context(|| format!("cannot read {}", script_path.display()))?;
@@ -119,7 +138,93 @@ pub fn run(args: &SimArgs) -> Result<()> {
         ..HeadlessOptions::default()
     };
     let result = run_headless(&scene, &script, SessionConfig::shipped()?, &options)?;
-    let json = result_json(&result);
+    report(args, &result, None)
+}
+
+/// `clem sim --headless --device D --duration-s S`: the servo on a real device (in the
+/// trainer's frame mapping, its origin in front of the insertion site) for S seconds.
+fn run_driven_cli(
+    args: &SimArgs,
+    device: &clem_app::DeviceChoice,
+    max_duration_s: f64,
+) -> Result<()> {
+    if args.stereo.is_some() {
+        bail!("--stereo has no effect with --headless (no window); leave it out");
+    }
+    if args.skin_opacity.is_some() {
+        bail!("--skin-opacity has no effect with --headless (no window); leave it out");
+    }
+    if *device == clem_app::DeviceChoice::Virtual {
+        bail!(
+            "--duration-s needs a --device that someone moves (udp:ADDR, openhaptics); the \
+             virtual device is driven by --script"
+        );
+    }
+    let Some(duration_s) = args.duration_s else {
+        bail!(
+            "--device {} with --headless needs --duration-s S (how long to run)",
+            args.device
+        );
+    };
+    if !(duration_s.is_finite() && duration_s > 0.0) {
+        bail!("--duration-s {duration_s}: must be a positive number of seconds");
+    }
+    if duration_s > max_duration_s {
+        bail!(
+            "--duration-s {duration_s} is longer than {max_duration_s} s; raise --max-duration-s \
+             to allow it"
+        );
+    }
+    let (scene, label) = load_scene(args.scene.as_deref())?;
+    let skin_point = scene
+        .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
+        .context("the scene has no insertion_site landmark to place the device in front of")?;
+    let origin = skin_point - clem_app::device::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    }
+    let options = HeadlessOptions {
+        log: args.out.as_ref().map(|o| o.join("session.jsonl")),
+        scene_label: label,
+        max_duration_s,
+        ..HeadlessOptions::default()
+    };
+    let config = SessionConfig::shipped()?;
+    let (result, counters) = match device {
+        clem_app::DeviceChoice::Udp(addr) => {
+            let udp =
+                clem_haptics::UdpDevice::bind(addr.as_str(), clem_haptics::UdpConfig::default())
+                    .with_context(|| {
+                        format!("cannot listen for the UDP haptic bridge on {addr}")
+                    })?;
+            eprintln!(
+                "listening for a driver on udp:{} for {duration_s} s",
+                udp.local_addr()
+            );
+            let counters = udp.counters();
+            let mapped = clem_app::device::SceneMappedDevice::front_view(udp, origin);
+            (
+                run_driven(&scene, mapped, config, &options, duration_s)?,
+                Some(counters),
+            )
+        }
+        other => {
+            let opened = clem_app::device::open_device(other, origin, skin_point)?;
+            (
+                run_driven(&scene, opened.device, config, &options, duration_s)?,
+                None,
+            )
+        }
+    };
+    report(args, &result, counters.map(|c| c.get().peers_rejected))
+}
+
+/// Writes result.json (with --out) and prints the result as JSON or text.
+fn report(args: &SimArgs, result: &RunResult, peers_rejected: Option<u64>) -> Result<()> {
+    let mut json = result_json(result);
+    if let Some(n) = peers_rejected {
+        json["safety"]["peers_rejected"] = serde_json::json!(n);
+    }
     if let Some(out) = &args.out {
         let path = out.join("result.json");
         std::fs::write(&path, format!("{json:#}\n"))
@@ -128,7 +233,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
     if args.json {
         println!("{json}");
     } else {
-        print_human(&result);
+        print_human(result);
     }
     Ok(())
 }
@@ -194,6 +299,19 @@ fn result_json(r: &RunResult) -> serde_json::Value {
         "watchdog_trips": r.servo.watchdog_trips,
         "realtime_priority": r.realtime_priority,
     });
+    let safety = &r.safety;
+    json["safety"] = serde_json::json!({
+        "trips": safety
+            .trips
+            .iter()
+            .map(|t| serde_json::json!({"time_s": t.time_s, "cause": t.cause.name()}))
+            .collect::<Vec<_>>(),
+        "trip_count": safety.trip_count,
+        "stale_periods": safety.stale_periods,
+        "max_rendered_force_n": safety.max_rendered_force_n,
+        "non_finite_forces": safety.non_finite_forces,
+        "peers_rejected": 0,
+    });
     json["frames"] = serde_json::json!(r.frames);
     json["deform_p50_us"] = serde_json::json!(r.deform_p50_us);
     json["dropped_records"] = serde_json::json!(r.dropped_records);
@@ -223,6 +341,23 @@ fn print_human(r: &RunResult) {
     println!(
         "servo {:.1} Hz, period error p99 {:.1} µs, {} overruns, tick compute p99 {:.1} µs",
         r.servo.rate_hz, r.servo.period_error_p99_us, r.servo.overruns, r.servo.compute_p99_us
+    );
+    let causes: Vec<String> = r
+        .safety
+        .trips
+        .iter()
+        .map(|t| format!("{} at {:.3} s", t.cause, t.time_s))
+        .collect();
+    println!(
+        "safety: largest force to the device {:.2} N, {} trips{}, {} stale periods",
+        r.safety.max_rendered_force_n,
+        r.safety.trip_count,
+        if causes.is_empty() {
+            String::new()
+        } else {
+            format!(" ({})", causes.join(", "))
+        },
+        r.safety.stale_periods
     );
     if let Some(log) = &r.log {
         println!("log: {}", log.display());

@@ -12,13 +12,18 @@ use crate::skin_view::SkinView;
 use clem_anatomy::Scene;
 use clem_geom::DVec3;
 use clem_haptics::{
-    SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats, VirtualDevice, VirtualDeviceConfig,
+    HapticDevice, SafetyLog, SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats,
+    VirtualDevice, VirtualDeviceConfig,
 };
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Room in the recorder's channel, records (about 65 s of ticks at 1 kHz).
 const RECORD_CHANNEL: usize = 1 << 16;
+
+/// Room for the servo's per-tick states between two frames (about 4 s at 1 kHz; a frame
+/// drains them all).
+const SERVO_RECORDS: usize = 1 << 12;
 
 /// How a headless run is made.
 #[derive(Debug, Clone)]
@@ -60,6 +65,8 @@ pub struct RunResult {
     pub metrics: Metrics,
     /// The servo's statistics.
     pub servo: ServoStats,
+    /// What the servo's safety did, from every tick's state.
+    pub safety: SafetyLog,
     /// Frames the frame loop drew (deformed).
     pub frames: u64,
     /// Median time of a frame's skin deformation, µs.
@@ -91,6 +98,47 @@ pub fn run_headless(
 ) -> Result<RunResult, SimError> {
     let trajectory = script.plan(scene)?;
     trajectory.check_duration(options.max_duration_s)?;
+    let duration_s = trajectory.duration_s();
+    let device = VirtualDevice::scripted_poses(
+        VirtualDeviceConfig {
+            initial_position_mm: trajectory.start_mm(),
+            ..options.device.clone()
+        },
+        move |t| trajectory.at(t),
+    );
+    run_device(scene, device, config, options, duration_s + 0.5, true)
+}
+
+/// Runs the session on `scene` for `duration_s` with `device` (in the scene frame) moved by
+/// whoever holds it, e.g. a driver on the UDP bridge: no script, the run does not stop at an
+/// outcome. Recording and its failures as for [`run_headless`].
+pub fn run_driven<D: HapticDevice + 'static>(
+    scene: &Scene,
+    device: D,
+    config: SessionConfig,
+    options: &HeadlessOptions,
+    duration_s: f64,
+) -> Result<RunResult, SimError> {
+    if !(duration_s.is_finite() && duration_s > 0.0 && duration_s <= options.max_duration_s) {
+        return Err(SimError::Config(format!(
+            "a driven run of {duration_s} s: the duration must be positive and at most {} s",
+            options.max_duration_s
+        )));
+    }
+    run_device(scene, device, config, options, duration_s, false)
+}
+
+/// The servo on `device` with the session as its field, and this thread as the frame loop
+/// (the skin deformed at `frame_hz`), for at most `until_s` or, with `stop_at_outcome`, until
+/// `linger_s` after the outcome.
+fn run_device<D: HapticDevice + 'static>(
+    scene: &Scene,
+    device: D,
+    config: SessionConfig,
+    options: &HeadlessOptions,
+    until_s: f64,
+    stop_at_outcome: bool,
+) -> Result<RunResult, SimError> {
     let mechanics = config.skin;
     let header = Header {
         version: LOG_VERSION,
@@ -111,21 +159,23 @@ pub fn run_headless(
     if let Some(r) = &recorder {
         field.watch_recorder(r.failure_flag());
     }
-    let duration_s = trajectory.duration_s();
-    let device = VirtualDevice::scripted_poses(
-        VirtualDeviceConfig {
-            initial_position_mm: trajectory.start_mm(),
-            ..options.device.clone()
-        },
-        move |t| trajectory.at(t),
-    );
-    let mut handle = Servo::spawn(device, field, options.servo)?;
+    let servo_config = ServoConfig {
+        record_capacity: SERVO_RECORDS,
+        record_every_ticks: 1,
+        ..options.servo
+    };
+    let mut handle = Servo::spawn(device, field, servo_config)?;
+    let servo_states = handle.take_records();
+    let mut safety = SafetyLog::new();
     let frame = Duration::from_secs_f64(1.0 / options.frame_hz.clamp(1.0, 1000.0));
     let start = Instant::now();
     let mut frames = 0u64;
     let mut deform_us = Vec::new();
     let mut finished_at = None;
     while handle.is_running() {
+        for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
+            safety.observe(&state);
+        }
         if recorder.as_ref().is_some_and(Recorder::failed) {
             wait_for_zero_force(&mut handle, options.servo.safety.ramp_down_s);
             break;
@@ -136,17 +186,20 @@ pub fn run_headless(
         deform_us.push(t.elapsed().as_secs_f64() * 1e6);
         frames += 1;
         let elapsed = start.elapsed().as_secs_f64();
-        if snapshot.metrics.finished() && finished_at.is_none() {
+        if stop_at_outcome && snapshot.metrics.finished() && finished_at.is_none() {
             finished_at = Some(elapsed);
         }
         let done_lingering = finished_at.is_some_and(|f| elapsed > f + options.linger_s);
-        if done_lingering || elapsed > duration_s + 0.5 {
+        if done_lingering || elapsed > until_s {
             break;
         }
         std::thread::sleep(frame.saturating_sub(t.elapsed()));
     }
     let realtime_priority = handle.realtime_priority();
     let report = handle.stop()?;
+    for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
+        safety.observe(&state);
+    }
     // Dropping the field drops its record sender, so the recorder finishes.
     drop(report.field);
     let metrics = view.latest().metrics;
@@ -166,6 +219,7 @@ pub fn run_headless(
     Ok(RunResult {
         metrics,
         servo: report.stats,
+        safety,
         frames,
         deform_p50_us: deform_us.get(deform_us.len() / 2).copied().unwrap_or(0.0),
         dropped_records: view.dropped_records(),

@@ -29,7 +29,7 @@ pub mod tissue;
 
 pub use error::SimError;
 pub use field::{SessionField, SessionView, session_field};
-pub use headless::{HeadlessOptions, RunResult, config_text, replay, run_headless};
+pub use headless::{HeadlessOptions, RunResult, config_text, replay, run_driven, run_headless};
 pub use metrics::{Metrics, Outcome};
 pub use record::{Header, Log, Recorder, read_log};
 pub use script::{Script, Trajectory};

@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [[step]]
-//! action = "insert"              # "insert" | "withdraw" | "palpate"
+//! action = "insert"              # "insert" | "withdraw" | "palpate" | "hold"
 //! entry = "insertion_site"       # a landmark name, or [x, y, z] in mm
 //! entry_offset_mm = [0, 0, 0]    # optional
 //! aim = "vein_target"            # a landmark name, or [x, y, z]; the needle axis runs entry -> aim
@@ -17,6 +17,8 @@
 //!   outside the entry of the last insertion (`entry` and `aim` are not needed).
 //! - `palpate`: a fingertip comes to [`APPROACH_MM`] above `entry` along the skin's normal
 //!   there, presses `depth_mm` (default 8 mm) into the skin at `speed_mm_s`, and lifts back.
+//! - `hold`: the tool stays where the previous step left it for `duration_s` (a needle held
+//!   in the tissue, to feel it held).
 //!
 //! Moves between steps (to each step's start) go at [`TRAVEL_MM_S`]. Every step ends with a
 //! [`DWELL_S`] pause.
@@ -69,6 +71,8 @@ pub enum Action {
     Withdraw,
     /// Press the skin with a fingertip.
     Palpate,
+    /// Keep the tool where it is for `duration_s`.
+    Hold,
 }
 
 /// One `[[step]]`.
@@ -95,6 +99,9 @@ pub struct Step {
     /// Depth past the skin, mm (default 60 for insert, 8 for palpate).
     #[serde(default)]
     pub depth_mm: Option<f64>,
+    /// How long a `hold` lasts, s.
+    #[serde(default)]
+    pub duration_s: Option<f64>,
 }
 
 impl Step {
@@ -110,6 +117,15 @@ impl Step {
                 number(v),
                 number(MIN_SPEED_MM_S),
                 number(MAX_SPEED_MM_S)
+            ));
+        }
+        if let Some(d) = self.duration_s
+            && !(d > 0.0 && d <= MAX_DURATION_S)
+        {
+            return Err(format!(
+                "duration_s {} is outside (0, {}] s",
+                number(d),
+                number(MAX_DURATION_S)
             ));
         }
         if let Some(d) = self.depth_mm
@@ -212,6 +228,18 @@ impl Script {
             if s.action == Action::Insert && s.aim.is_none() {
                 return Err(SimError::Script(format!("step {n}: insert needs an aim")));
             }
+            if s.action == Action::Hold {
+                if s.duration_s.is_none() {
+                    return Err(SimError::Script(format!(
+                        "step {n}: hold needs duration_s (seconds)"
+                    )));
+                }
+                if n == 1 {
+                    return Err(SimError::Script(
+                        "step 1: hold before any move (the tool has nowhere to stay)".to_owned(),
+                    ));
+                }
+            }
         }
         Ok(script)
     }
@@ -284,6 +312,8 @@ impl Script {
                     plan.move_to(entry - axis * APPROACH_MM, orientation_for(axis), 0, speed);
                     plan.dwell();
                 }
+                // `duration_s` is there: checked when the script was read.
+                Action::Hold => plan.hold(step.duration_s.unwrap_or(0.0)),
                 Action::Palpate => {
                     let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
                     let near = near_skin(entry, n)?;
@@ -373,8 +403,13 @@ impl Trajectory {
     }
 
     fn dwell(&mut self) {
+        self.hold(DWELL_S);
+    }
+
+    /// Stays where the last move ended for `duration_s`.
+    fn hold(&mut self, duration_s: f64) {
         let (_, at, q, b) = self.end();
-        self.push(at, q, b, DWELL_S);
+        self.push(at, q, b, duration_s);
     }
 
     /// The total duration, s.
@@ -612,6 +647,44 @@ mod tests {
              pass --max-duration-s 7201 (or more) to run it"
         );
         assert!(slow.check_duration(7201.0).is_ok());
+    }
+
+    #[test]
+    fn hold_keeps_the_tool_where_the_last_step_left_it() {
+        let scene = box_scene();
+        let plain = Script::parse(&insert("depth_mm = 20"))
+            .unwrap()
+            .plan(&scene)
+            .unwrap();
+        let held = Script::parse(&format!(
+            "{}[[step]]\naction = 'hold'\nduration_s = 1.5\n",
+            insert("depth_mm = 20")
+        ))
+        .unwrap()
+        .plan(&scene)
+        .unwrap();
+        let end = plain.duration_s();
+        assert!((held.duration_s() - end - 1.5).abs() < 1e-9);
+        let there = plain.at(end);
+        for dt in [0.0, 0.5, 1.0, 1.5, 2.0] {
+            assert_eq!(held.at(end + dt), there, "{dt} s into the hold");
+        }
+        for (text, expected) in [
+            (
+                format!("{}[[step]]\naction = 'hold'\n", insert("")),
+                "script: step 2: hold needs duration_s (seconds)",
+            ),
+            (
+                "[[step]]\naction = 'hold'\nduration_s = 1\n".to_owned(),
+                "script: step 1: hold before any move (the tool has nowhere to stay)",
+            ),
+            (
+                format!("{}[[step]]\naction = 'hold'\nduration_s = -1\n", insert("")),
+                "script: step 2: duration_s -1 is outside (0, 3600] s",
+            ),
+        ] {
+            assert_eq!(Script::parse(&text).unwrap_err().to_string(), expected);
+        }
     }
 
     #[test]

@@ -301,12 +301,11 @@ fn options_a_run_without_a_window_cannot_use_are_refused() {
         let args: Vec<&str> = args.iter().map(String::as_str).collect();
         assert_eq!(fails(&args, &[]), window);
     }
+    // A real device with a script (a driver, not the script, would move it).
+    let args = headless(&["--device", "udp:127.0.0.1:47000"]);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    fails(&args, &["--device udp:127.0.0.1:47000", "--headless"]);
     for (args, expected) in [
-        (
-            headless(&["--device", "udp:127.0.0.1:47000"]),
-            "--device udp:127.0.0.1:47000 has no effect with --headless (the script drives a \
-             virtual device); leave it out",
-        ),
         (
             replay(&["--device", "openhaptics"]),
             "--device openhaptics has no effect with --replay (the recorded tool states are \

@@ -148,11 +148,13 @@ fn run_driven_cli(
     device: &clem_app::DeviceChoice,
     max_duration_s: f64,
 ) -> Result<()> {
-    if args.stereo.is_some() {
-        bail!("--stereo has no effect with --headless (no window); leave it out");
-    }
-    if args.skin_opacity.is_some() {
-        bail!("--skin-opacity has no effect with --headless (no window); leave it out");
+    refuse_display_options(args, "--headless")?;
+    if args.script.is_some() {
+        bail!(
+            "--script drives the virtual device; with --device {} a driver moves the tool: \
+             give --duration-s S instead of --script",
+            args.device
+        );
     }
     if *device == clem_app::DeviceChoice::Virtual {
         bail!(
@@ -254,6 +256,11 @@ fn refuse_window_options(args: &SimArgs, mode: &str, device_note: &str) -> Resul
             args.device
         );
     }
+    refuse_display_options(args, mode)
+}
+
+/// Refuses the window's display options (`--stereo`, `--skin-opacity`) in a run without one.
+fn refuse_display_options(args: &SimArgs, mode: &str) -> Result<()> {
     if args.stereo.is_some() {
         bail!("--stereo has no effect with {mode} (no window); leave it out");
     }

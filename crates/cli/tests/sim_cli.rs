@@ -304,7 +304,10 @@ fn options_a_run_without_a_window_cannot_use_are_refused() {
     // A real device with a script (a driver, not the script, would move it).
     let args = headless(&["--device", "udp:127.0.0.1:47000"]);
     let args: Vec<&str> = args.iter().map(String::as_str).collect();
-    fails(&args, &["--device udp:127.0.0.1:47000", "--headless"]);
+    fails(
+        &args,
+        &["--device udp:127.0.0.1:47000", "instead of --script"],
+    );
     for (args, expected) in [
         (
             replay(&["--device", "openhaptics"]),

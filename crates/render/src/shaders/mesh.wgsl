@@ -36,6 +36,12 @@ struct VsOut {
     @builtin(position) clip: vec4<f32>,
     @location(0) world_pos: vec3<f32>,
     @location(1) world_normal: vec3<f32>,
+    // The mesh's opacity, handed to the fragment stage as a flat varying rather than read
+    // there from the object uniform: fs_transparent writes it straight to an output, and Mesa's
+    // lavapipe (22.x) then "inlines" that uniform, compiling a new fragment shader on every
+    // draw that binds another object's uniform and never freeing it (the trainer's window
+    // grew by about 2.5 MB a frame on lavapipe).
+    @location(2) @interpolate(flat) opacity: f32,
 };
 
 @vertex
@@ -46,6 +52,7 @@ fn vs_main(v: VsIn) -> VsOut {
     out.clip = eye.clip_from_world * world;
     out.world_pos = world.xyz;
     out.world_normal = normal_matrix * v.normal;
+    out.opacity = object.colour.a;
     return out;
 }
 
@@ -86,7 +93,7 @@ struct OitOut {
 
 @fragment
 fn fs_transparent(in: VsOut) -> OitOut {
-    let alpha = object.colour.a;
+    let alpha = in.opacity;
     let c = shade(in.world_pos, in.world_normal);
     // Depth normalised to the scene's near..far range; McGuire & Bavoil's eq. (9) with
     // that range mapped to 0..200 units: w = a * clamp(0.03 / (1e-5 + (z/200)^4), 1e-2, 3e3).

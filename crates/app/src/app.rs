@@ -1,26 +1,28 @@
 //! The trainer window: [`run_trainer`] and the eframe app behind it.
 
-use crate::device::{DeviceChoice, OpenedDevice, open_device};
+use crate::device::{DeviceChoice, OpenedDevice, PendingDevice, open_device};
 use crate::input::{
     HOVER_STANDOFF_MM, HandDriver, ORBIT_KEY_RAD, ORBIT_RAD_PER_PX, STEP_MM, Stylus, ZOOM_PER_POINT,
 };
 use crate::loading::{Loader, PreparedScene, SceneSource};
 use crate::panels::{self, PanelAction, PanelState, Readout, TissueToggle};
 use crate::plot::ForceSample;
+use crate::status::{DeviceMonitor, DeviceStatus};
 use crate::view3d::{
     SceneMeshes, ViewTexture, add_scene, apply_materials, apply_snapshot, frame_desc, home_camera,
     pick_ray,
 };
 use anyhow::{Context, Result, anyhow, bail};
-use clem_haptics::{HapticDevice, Servo, ServoConfig, ServoHandle};
+use clem_haptics::{HapticDevice, Servo, ServoConfig, ServoHandle, ServoState};
 use clem_render::{Camera, FrameDesc, Renderer, StereoMode};
 use clem_sim::{Session, SessionView, SkinView, Snapshot, session_field};
+use crossbeam_channel::Receiver;
 use eframe::egui;
 use eframe::egui_wgpu;
 use std::ffi::OsStr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// The window title.
 pub const WINDOW_TITLE: &str = "clem — subclavian puncture trainer";
@@ -41,6 +43,25 @@ pub struct TrainerOptions {
     pub skin_opacity: f32,
     /// The window's inner size, points.
     pub window_size: [f32; 2],
+    /// Write one status line on stderr this often (frames drawn, the device's status), for
+    /// the log of a long run; `None`: only when the device's status changes. [`run_trainer`]
+    /// takes it from the environment variable [`STATUS_EVERY_ENV`] when it is not set here.
+    pub status_every: Option<Duration>,
+}
+
+/// The environment variable that asks for a status line every this many seconds.
+pub const STATUS_EVERY_ENV: &str = "CLEM_TRAINER_STATUS_EVERY_S";
+
+/// The status interval [`STATUS_EVERY_ENV`] asks for (`None` when it is unset or empty).
+pub fn status_every_from_env(value: Option<&OsStr>) -> Result<Option<Duration>> {
+    let Some(v) = value.filter(|v| !v.is_empty()) else {
+        return Ok(None);
+    };
+    let text = v.to_string_lossy();
+    match text.trim().parse::<f64>() {
+        Ok(s) if s.is_finite() && s > 0.0 && s < 1e9 => Ok(Some(Duration::from_secs_f64(s))),
+        _ => bail!("{STATUS_EVERY_ENV}='{text}': expected a number of seconds above 0"),
+    }
 }
 
 impl Default for TrainerOptions {
@@ -52,6 +73,7 @@ impl Default for TrainerOptions {
             stereo: StereoMode::Mono,
             skin_opacity: 1.0,
             window_size: [1280.0, 800.0],
+            status_every: None,
         }
     }
 }
@@ -104,15 +126,22 @@ pub fn check_display(display: Option<&OsStr>, wayland_display: Option<&OsStr>) -
 
 /// Opens the trainer window and runs it until it is closed.
 ///
+/// The device is opened first ([`PendingDevice::open`]): one that cannot be opened (a UDP
+/// address in use or not an address, no OpenHaptics) is an error before any window opens.
 /// Without a display (no `DISPLAY` and no `WAYLAND_DISPLAY`, or the window cannot be
 /// created) it returns at once with an error whose one-line message points to
 /// `clem render --out FILE.png` and `clem sim --headless --script FILE`.
-pub fn run_trainer(options: TrainerOptions) -> Result<()> {
+pub fn run_trainer(mut options: TrainerOptions) -> Result<()> {
+    let source = options.scene_source()?;
+    if options.status_every.is_none() {
+        options.status_every =
+            status_every_from_env(std::env::var_os(STATUS_EVERY_ENV).as_deref())?;
+    }
+    let device = PendingDevice::open(&options.device)?;
     check_display(
         std::env::var_os("DISPLAY").as_deref(),
         std::env::var_os("WAYLAND_DISPLAY").as_deref(),
     )?;
-    let source = options.scene_source()?;
     let native = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default()
             .with_title(WINDOW_TITLE)
@@ -126,7 +155,7 @@ pub fn run_trainer(options: TrainerOptions) -> Result<()> {
         WINDOW_TITLE,
         native,
         Box::new(move |cc| {
-            let app = TrainerApp::new(cc, options, source).map_err(|e| format!("{e:#}"))?;
+            let app = TrainerApp::new(cc, options, source, device).map_err(|e| format!("{e:#}"))?;
             Ok(Box::new(app) as Box<dyn eframe::App>)
         }),
     );
@@ -165,6 +194,8 @@ enum Stage {
 struct TrainerApp {
     render_state: egui_wgpu::RenderState,
     options: TrainerOptions,
+    /// The device opened before the window, until the scene is ready.
+    device: Option<PendingDevice>,
     stage: Stage,
 }
 
@@ -173,6 +204,7 @@ impl TrainerApp {
         cc: &eframe::CreationContext<'_>,
         options: TrainerOptions,
         source: SceneSource,
+        device: PendingDevice,
     ) -> Result<Self> {
         let render_state = cc
             .wgpu_render_state
@@ -183,6 +215,7 @@ impl TrainerApp {
         Ok(Self {
             render_state,
             options,
+            device: Some(device),
             stage: Stage::Loading(loader),
         })
     }
@@ -219,12 +252,20 @@ impl eframe::App for TrainerApp {
                         info.name,
                         info.backend
                     );
-                    self.stage = match Trainer::new(prepared, &self.options, &self.render_state) {
+                    let trainer = self
+                        .device
+                        .take()
+                        .context("the haptic device was already given to a scene")
+                        .and_then(|d| Trainer::new(prepared, &self.options, d, &self.render_state));
+                    self.stage = match trainer {
                         Ok(t) => Stage::Ready(Box::new(t)),
                         Err(e) => Stage::Failed(format!("{e:#}")),
                     };
                 }
                 Some(Err(e)) => self.stage = Stage::Failed(e),
+            }
+            if let Stage::Failed(e) = &self.stage {
+                eprintln!("clem trainer: the scene could not be loaded: {e}");
             }
         }
         match &mut self.stage {
@@ -249,6 +290,11 @@ struct Trainer {
     camera_drag: Option<egui::Pos2>,
     stylus: Stylus,
     servo: Option<ServoHandle>,
+    /// Every servo tick's state (for the device status: a trip lasts a few ticks).
+    records: Option<Receiver<ServoState>>,
+    device_monitor: DeviceMonitor,
+    /// The device status last written to stderr, and when.
+    reported_status: Option<(DeviceStatus, Instant)>,
     view: SessionView,
     hand: Option<HandDriver>,
     device_choice: DeviceChoice,
@@ -258,12 +304,16 @@ struct Trainer {
     frame_ms: f64,
     fps: f64,
     fps_since: Option<(Instant, u64)>,
+    started: Instant,
+    status_every: Option<Duration>,
+    last_status_line: Instant,
 }
 
 impl Trainer {
     fn new(
         prepared: PreparedScene,
         options: &TrainerOptions,
+        device: PendingDevice,
         rs: &egui_wgpu::RenderState,
     ) -> Result<Self> {
         let mut renderer = Renderer::new(
@@ -278,8 +328,9 @@ impl Trainer {
             device,
             setter,
             label,
-        } = open_device(&options.device, stylus.target_mm(), prepared.start_mm)?;
-        let (servo, view) = start_servo(&prepared, device)?;
+        } = device.place(stylus.target_mm(), prepared.start_mm);
+        let (mut servo, view) = start_servo(&prepared, device)?;
+        let records = servo.take_records();
         let tissues = prepared
             .scene
             .tissues
@@ -302,6 +353,9 @@ impl Trainer {
             camera_drag: None,
             stylus,
             servo: Some(servo),
+            records,
+            device_monitor: DeviceMonitor::new(),
+            reported_status: None,
             view,
             hand: setter
                 .map(|s| HandDriver::spawn(s, stylus))
@@ -314,6 +368,9 @@ impl Trainer {
             frame_ms: 0.0,
             fps: 0.0,
             fps_since: None,
+            started: Instant::now(),
+            status_every: options.status_every,
+            last_status_line: Instant::now(),
         })
     }
 
@@ -339,7 +396,9 @@ impl Trainer {
                 opened.device
             }
         };
-        let (servo, view) = start_servo(&self.prepared, device)?;
+        let (mut servo, view) = start_servo(&self.prepared, device)?;
+        self.records = servo.take_records();
+        self.device_monitor.reset();
         self.servo = Some(servo);
         self.view = view;
         self.panel.plot.clear();
@@ -436,7 +495,31 @@ impl Trainer {
         });
     }
 
+    /// Takes the servo's states since the last frame into the device monitor; writes the
+    /// device status to stderr when it changes (at most one line a second).
+    fn watch_device(&mut self) -> DeviceStatus {
+        if let Some(records) = &self.records {
+            for state in records.try_iter() {
+                self.device_monitor.observe(&state);
+            }
+        }
+        if let Some(h) = &mut self.servo {
+            self.device_monitor.observe(&h.state());
+        }
+        let status = self.device_monitor.status();
+        let now = Instant::now();
+        let changed = self
+            .reported_status
+            .is_none_or(|(last, at)| last.kind() != status.kind() && now - at >= STATUS_LINE_EVERY);
+        if changed && status != DeviceStatus::Starting {
+            eprintln!("clem trainer: device {}: {status}", self.device_label);
+            self.reported_status = Some((status, now));
+        }
+        status
+    }
+
     fn readout(&mut self, s: &Snapshot) -> Readout {
+        let device_status = self.watch_device();
         let (servo, estop) = match &mut self.servo {
             Some(h) => {
                 let stats = h.stats();
@@ -459,6 +542,7 @@ impl Trainer {
             servo,
             emergency_stop: estop,
             device: self.device_label.clone(),
+            device_status,
             frame_ms: self.frame_ms,
             uploaded_vertices: self.panel.readout.uploaded_vertices,
         }
@@ -489,6 +573,18 @@ impl Trainer {
             self.handle(a);
         }
         self.frame_ms = started.elapsed().as_secs_f64() * 1e3;
+        if let Some(every) = self.status_every
+            && started.duration_since(self.last_status_line) >= every
+        {
+            self.last_status_line = started;
+            eprintln!(
+                "clem trainer: status: {:.0} s, {} frames, {:.1} fps, device {}",
+                started.duration_since(self.started).as_secs_f64(),
+                ui.ctx().cumulative_frame_nr(),
+                self.fps,
+                self.panel.readout.device_status
+            );
+        }
         ui.ctx().request_repaint();
     }
 
@@ -631,6 +727,14 @@ impl Trainer {
                 actions.push(PanelAction::NewAttempt);
             }
         });
+        // The device status, above the two lines of the HUD text.
+        let badge = egui::Rect::from_min_size(
+            rect.left_bottom() + egui::vec2(12.0, -90.0),
+            egui::vec2((rect.width() - 24.0).max(0.0), 32.0),
+        );
+        ui.scope_builder(egui::UiBuilder::new().max_rect(badge), |ui| {
+            panels::device_badge(ui, &self.panel.readout.device_status);
+        });
         let mode = match s.mode {
             clem_sim::ToolMode::Needle => "needle",
             clem_sim::ToolMode::Palpate => "finger (palpation)",
@@ -661,7 +765,15 @@ impl Trainer {
     }
 }
 
-/// Starts the servo with a new session of the prepared scene on `device`.
+/// Servo ticks the record channel holds: 4 s at 1 kHz, so that frames as slow as software
+/// rendering draws them miss none (more are dropped and counted by the servo).
+const RECORD_CAPACITY: usize = 4096;
+
+/// The shortest interval between two device status lines on stderr.
+const STATUS_LINE_EVERY: Duration = Duration::from_secs(1);
+
+/// Starts the servo with a new session of the prepared scene on `device`; every tick's state
+/// goes to its record channel (for the device status).
 fn start_servo(
     prepared: &PreparedScene,
     device: Box<dyn HapticDevice>,
@@ -669,8 +781,12 @@ fn start_servo(
     let session = Session::new(&prepared.scene, prepared.config.clone())
         .context("cannot start a session on this scene")?;
     let (field, view) = session_field(session, None);
-    let servo =
-        Servo::spawn(device, field, ServoConfig::default()).context("cannot start the servo")?;
+    let config = ServoConfig {
+        record_capacity: RECORD_CAPACITY,
+        record_every_ticks: 1,
+        ..ServoConfig::default()
+    };
+    let servo = Servo::spawn(device, field, config).context("cannot start the servo")?;
     Ok((servo, view))
 }
 
@@ -708,6 +824,22 @@ mod tests {
         }
         assert!(check_display(Some(OsStr::new(":99")), None).is_ok());
         assert!(check_display(None, Some(OsStr::new("wayland-0"))).is_ok());
+    }
+
+    #[test]
+    fn the_status_interval_comes_from_the_environment_or_is_refused_in_one_line() {
+        assert_eq!(status_every_from_env(None).unwrap(), None);
+        assert_eq!(status_every_from_env(Some(OsStr::new(""))).unwrap(), None);
+        assert_eq!(
+            status_every_from_env(Some(OsStr::new("2.5"))).unwrap(),
+            Some(Duration::from_millis(2500))
+        );
+        for bad in ["0", "-1", "ten", "inf"] {
+            let m = status_every_from_env(Some(OsStr::new(bad)))
+                .unwrap_err()
+                .to_string();
+            assert!(m.contains(STATUS_EVERY_ENV) && m.contains(bad), "{m}");
+        }
     }
 
     #[test]

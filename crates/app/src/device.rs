@@ -157,50 +157,102 @@ impl fmt::Debug for OpenedDevice {
     }
 }
 
-/// Opens the chosen device. `rest_mm` is where the virtual handle starts (outside the skin);
-/// `skin_point_mm` is the skin point a real device's origin is placed in front of.
+/// A device opened before the scene is known: the trainer opens it before its window, so
+/// that a device that cannot be opened (a UDP address that is taken or not an address, no
+/// OpenHaptics) is one error line and a failed start, not a window that waits for nothing.
+/// [`PendingDevice::place`] puts it in the scene once the scene is ready.
+pub enum PendingDevice {
+    /// The virtual device (made when placed: it starts at the hover point).
+    Virtual,
+    /// A real device in its own frame.
+    Real {
+        /// The device.
+        device: Box<dyn HapticDevice>,
+        /// What to show as its name.
+        label: String,
+    },
+}
+
+impl fmt::Debug for PendingDevice {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Virtual => f.write_str("PendingDevice::Virtual"),
+            Self::Real { label, .. } => f
+                .debug_struct("PendingDevice::Real")
+                .field("label", label)
+                .finish_non_exhaustive(),
+        }
+    }
+}
+
+impl PendingDevice {
+    /// Opens the chosen device: binds the UDP bridge's socket, or opens OpenHaptics; the
+    /// virtual device needs nothing yet.
+    pub fn open(choice: &DeviceChoice) -> Result<Self> {
+        match choice {
+            DeviceChoice::Virtual => Ok(Self::Virtual),
+            DeviceChoice::Udp(addr) => {
+                if addr.trim().is_empty() {
+                    bail!("--device udp:ADDR needs an address");
+                }
+                let device =
+                    UdpDevice::bind(addr.as_str(), UdpConfig::default()).with_context(|| {
+                        format!("cannot listen for the UDP haptic bridge on {addr}")
+                    })?;
+                let label = format!("UDP bridge on {}", device.local_addr());
+                Ok(Self::Real {
+                    device: Box::new(device),
+                    label,
+                })
+            }
+            DeviceChoice::OpenHaptics => {
+                let device = OpenHapticsDevice::open()
+                    .context("cannot open the OpenHaptics (Touch) device")?;
+                let label = device.capabilities().name;
+                Ok(Self::Real {
+                    device: Box::new(device),
+                    label,
+                })
+            }
+        }
+    }
+
+    /// Puts the device in the scene: the virtual handle starts at `rest_mm` (outside the
+    /// skin); a real device's origin is placed [`REAL_DEVICE_STANDOFF_MM`] in front of
+    /// `skin_point_mm`.
+    pub fn place(self, rest_mm: DVec3, skin_point_mm: DVec3) -> OpenedDevice {
+        match self {
+            Self::Virtual => {
+                let (device, setter) = VirtualDevice::shared(VirtualDeviceConfig {
+                    initial_position_mm: rest_mm,
+                    ..VirtualDeviceConfig::default()
+                });
+                OpenedDevice {
+                    device: Box::new(device),
+                    setter: Some(setter),
+                    label: "virtual (mouse)".to_owned(),
+                }
+            }
+            Self::Real { device, label } => {
+                let origin = skin_point_mm - REAL_DEVICE_STANDOFF_MM * DVec3::Y;
+                OpenedDevice {
+                    device: Box::new(SceneMappedDevice::front_view(device, origin)),
+                    setter: None,
+                    label,
+                }
+            }
+        }
+    }
+}
+
+/// Opens the chosen device and puts it in the scene ([`PendingDevice::open`], then
+/// [`PendingDevice::place`]).
 pub fn open_device(
     choice: &DeviceChoice,
     rest_mm: DVec3,
     skin_point_mm: DVec3,
 ) -> Result<OpenedDevice> {
-    let origin = skin_point_mm - REAL_DEVICE_STANDOFF_MM * DVec3::Y;
-    match choice {
-        DeviceChoice::Virtual => {
-            let (device, setter) = VirtualDevice::shared(VirtualDeviceConfig {
-                initial_position_mm: rest_mm,
-                ..VirtualDeviceConfig::default()
-            });
-            Ok(OpenedDevice {
-                device: Box::new(device),
-                setter: Some(setter),
-                label: "virtual (mouse)".to_owned(),
-            })
-        }
-        DeviceChoice::Udp(addr) => {
-            if addr.trim().is_empty() {
-                bail!("--device udp:ADDR needs an address");
-            }
-            let device = UdpDevice::bind(addr.as_str(), UdpConfig::default())
-                .with_context(|| format!("cannot listen for the UDP haptic bridge on {addr}"))?;
-            let label = format!("UDP bridge on {}", device.local_addr());
-            Ok(OpenedDevice {
-                device: Box::new(SceneMappedDevice::front_view(device, origin)),
-                setter: None,
-                label,
-            })
-        }
-        DeviceChoice::OpenHaptics => {
-            let device =
-                OpenHapticsDevice::open().context("cannot open the OpenHaptics (Touch) device")?;
-            let label = device.capabilities().name;
-            Ok(OpenedDevice {
-                device: Box::new(SceneMappedDevice::front_view(device, origin)),
-                setter: None,
-                label,
-            })
-        }
-    }
+    Ok(PendingDevice::open(choice)?.place(rest_mm, skin_point_mm))
 }
 
 #[cfg(test)]
@@ -228,6 +280,33 @@ mod tests {
         ] {
             assert_eq!(c.name().parse::<DeviceChoice>(), Ok(c));
         }
+    }
+
+    #[test]
+    fn a_udp_address_taken_or_not_an_address_is_refused_naming_it() {
+        let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
+        let addr = taken.local_addr().unwrap().to_string();
+        for bad in [addr.as_str(), "not-an-address"] {
+            let e = PendingDevice::open(&DeviceChoice::Udp(bad.to_owned())).unwrap_err();
+            let m = format!("{e:#}");
+            assert!(m.contains(&format!("UDP haptic bridge on {bad}")), "{m}");
+            assert!(!m.contains('\n'), "{m}");
+        }
+        let free = PendingDevice::open(&DeviceChoice::Udp("127.0.0.1:0".to_owned())).unwrap();
+        let opened = free.place(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0));
+        assert!(
+            opened.label.starts_with("UDP bridge on 127.0.0.1:"),
+            "{}",
+            opened.label
+        );
+        assert!(opened.setter.is_none());
+        let virtual_device = PendingDevice::open(&DeviceChoice::Virtual).unwrap();
+        assert!(
+            virtual_device
+                .place(DVec3::ZERO, DVec3::ZERO)
+                .setter
+                .is_some()
+        );
     }
 
     struct Fixed(ToolState, DVec3);

@@ -9,6 +9,8 @@
 //! - Each frame takes the servo's latest snapshot and draws exactly that: the skin deformed
 //!   for its contact (only the changed vertex range uploaded), the needle and the tip at its
 //!   tool pose ([`view3d`]); the panels ([`panels`], [`plot`]) show the same snapshot.
+//! - What the device is doing (ok, stale, tripped with the cause, emergency stop: [`status`])
+//!   is shown in the 3D view's corner and in the panel, and written to stderr when it changes.
 //! - [`measure_frame_cost`]: the per-frame CPU path without a window, for `clem bench`.
 //!
 //! Panels are functions of a `&mut egui::Ui` and plain state, so that `egui_kittest` renders
@@ -21,13 +23,18 @@ pub mod input;
 pub mod loading;
 pub mod panels;
 pub mod plot;
+pub mod status;
 pub mod view3d;
 
-pub use app::{TrainerOptions, WINDOW_TITLE, check_display, no_display_message, run_trainer};
+pub use app::{
+    STATUS_EVERY_ENV, TrainerOptions, WINDOW_TITLE, check_display, no_display_message, run_trainer,
+    status_every_from_env,
+};
 pub use device::DeviceChoice;
 pub use frame_cost::{FrameCost, FrameCostOptions, Quantiles, measure_frame_cost};
 pub use loading::SceneSource;
 pub use panels::{PanelAction, PanelState};
+pub use status::{DeviceMonitor, DeviceStatus, device_status};
 
 /// Re-exported so that callers (tests, `clem`) name the same egui.
 pub use eframe::egui;

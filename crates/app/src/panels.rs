@@ -6,6 +6,7 @@
 //! `egui_kittest` snapshot tests in `tests/panels.rs`).
 
 use crate::plot::ForcePlot;
+use crate::status::DeviceStatus;
 use clem_anatomy::TissueRole;
 use clem_haptics::ServoStats;
 use clem_render::{Camera, StereoMode, StereoRig};
@@ -157,6 +158,8 @@ pub struct Readout {
     pub emergency_stop: bool,
     /// The device's name.
     pub device: String,
+    /// What the device is doing.
+    pub device_status: DeviceStatus,
     /// CPU time of the last frame (deform + upload + UI + render encoding), ms.
     pub frame_ms: f64,
     /// Skin vertices uploaded in the last frame.
@@ -439,6 +442,9 @@ pub fn metrics_section(ui: &mut egui::Ui, r: &Readout, actions: &mut Vec<PanelAc
                 row(ui, "angle to notch", format!("{a:.0}°"));
             }
             row(ui, "device", r.device.clone());
+            ui.label("device state");
+            ui.colored_label(status_colour(&r.device_status), r.device_status.to_string());
+            ui.end_row();
             match &r.servo {
                 Some(s) => {
                     row(ui, "servo rate", format!("{:.0} Hz", s.rate_hz));
@@ -475,6 +481,35 @@ pub fn metrics_section(ui: &mut egui::Ui, r: &Readout, actions: &mut Vec<PanelAc
             actions.push(PanelAction::EmergencyStop(engage));
         }
     });
+}
+
+/// The colour a device status is shown in: green when fine, amber for a warning, red when the
+/// force is off.
+pub fn status_colour(status: &DeviceStatus) -> Color32 {
+    match status.severity() {
+        0 => Color32::from_rgb(90, 200, 110),
+        1 => Color32::from_rgb(240, 180, 50),
+        _ => Color32::from_rgb(240, 80, 60),
+    }
+}
+
+/// The device status in the 3D view (the HUD): "device: ok", "device: stale (no pose for
+/// 2.0 s)", "device: tripped: pose jump", "device: emergency stop", on a dark plate with the
+/// status's colour.
+pub fn device_badge(ui: &mut egui::Ui, status: &DeviceStatus) -> egui::Response {
+    egui::Frame::new()
+        .fill(Color32::from_black_alpha(170))
+        .stroke(egui::Stroke::new(1.5, status_colour(status)))
+        .inner_margin(egui::Margin::symmetric(8, 4))
+        .corner_radius(4)
+        .show(ui, |ui| {
+            ui.label(
+                RichText::new(format!("device: {status}"))
+                    .color(status_colour(status))
+                    .strong(),
+            )
+        })
+        .inner
 }
 
 /// A person's words for an outcome.

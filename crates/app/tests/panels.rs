@@ -5,11 +5,14 @@
 use clem_anatomy::TissueRole;
 use clem_app::egui;
 use clem_app::panels::{
-    self, PanelAction, PanelState, Readout, TissueToggle, controls_help, loading_screen,
-    metrics_section, model_section, outcome_banner, view_section,
+    self, PanelAction, PanelState, Readout, TissueToggle, controls_help, device_badge,
+    loading_screen, metrics_section, model_section, outcome_banner, view_section,
 };
 use clem_app::plot::{ForcePlot, ForceSample};
-use clem_haptics::ServoStats;
+use clem_app::{DeviceMonitor, DeviceStatus};
+use clem_haptics::{
+    DeviceErrorKind, SafetyInputs, SafetyMode, SafetyStatus, ServoState, ServoStats,
+};
 use clem_sim::{Metrics, Outcome, SessionConfig, ToolMode};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -64,6 +67,7 @@ fn inserted_readout() -> Readout {
         }),
         emergency_stop: false,
         device: "virtual (mouse)".to_owned(),
+        device_status: DeviceStatus::Ok,
         frame_ms: 7.5,
         uploaded_vertices: 1830,
     }
@@ -290,4 +294,121 @@ fn loading_screen_snapshot() {
         });
     harness.run_steps(2);
     harness.snapshot("loading_screen");
+}
+
+/// A servo state at `tick` (1 kHz) in safety `mode` with these `inputs`.
+fn servo_state(tick: u64, mode: SafetyMode, inputs: SafetyInputs) -> ServoState {
+    ServoState {
+        tick,
+        time_s: tick as f64 * 1e-3,
+        safety: SafetyStatus {
+            mode,
+            inputs,
+            ..SafetyStatus::default()
+        },
+        ..ServoState::default()
+    }
+}
+
+/// What the HUD's device badge says after the monitor has seen `states`.
+fn badge_after(states: &[ServoState]) -> (DeviceStatus, String) {
+    let mut monitor = DeviceMonitor::new();
+    for s in states {
+        monitor.observe(s);
+    }
+    let status = monitor.status();
+    (status, format!("device: {status}"))
+}
+
+/// The HUD's device badge after the monitor has seen `states` says `text` (and matches the
+/// snapshot `snapshot`, if named).
+fn hud_case(states: &[ServoState], text: &str, snapshot: Option<&str>) {
+    let (status, label) = badge_after(states);
+    assert_eq!(label, text);
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(360.0, 40.0))
+        .build_ui(|ui| {
+            device_badge(ui, &status);
+        });
+    harness.run();
+    // The badge's own text, as the trainee sees it over the 3D view.
+    assert!(harness.query_by_label(text).is_some(), "{text}");
+    if let Some(name) = snapshot {
+        harness.snapshot(name);
+    }
+}
+
+#[test]
+fn the_hud_says_the_device_is_ok() {
+    let clear = SafetyInputs::default();
+    hud_case(
+        &[servo_state(500, SafetyMode::Normal, clear)],
+        "device: ok",
+        None,
+    );
+}
+
+#[test]
+fn the_hud_says_how_long_a_stale_device_sent_no_pose() {
+    let stale = SafetyInputs {
+        device_stale: true,
+        ..SafetyInputs::default()
+    };
+    let mut no_pose = servo_state(2600, SafetyMode::Stopped, stale);
+    no_pose.device_error = Some(DeviceErrorKind::Stale);
+    hud_case(
+        &[
+            servo_state(600, SafetyMode::Normal, SafetyInputs::default()),
+            no_pose,
+        ],
+        "device: stale (no pose for 2.0 s)",
+        Some("device_badge_stale"),
+    );
+}
+
+#[test]
+fn the_hud_says_why_the_watchdog_tripped() {
+    let clear = SafetyInputs::default();
+    let jump = SafetyInputs {
+        pose_jump: true,
+        ..SafetyInputs::default()
+    };
+    // The jump shows on one tick; the ramp after it keeps the cause.
+    hud_case(
+        &[
+            servo_state(1000, SafetyMode::Normal, clear),
+            servo_state(1001, SafetyMode::RampingDown, jump),
+            servo_state(1040, SafetyMode::RampingDown, clear),
+        ],
+        "device: tripped: pose jump",
+        Some("device_badge_tripped"),
+    );
+}
+
+#[test]
+fn the_hud_says_the_emergency_stop_is_engaged() {
+    let estop = SafetyInputs {
+        emergency_stop: true,
+        ..SafetyInputs::default()
+    };
+    hud_case(
+        &[servo_state(700, SafetyMode::EmergencyStop, estop)],
+        "device: emergency stop",
+        None,
+    );
+}
+
+#[test]
+fn the_procedure_panel_shows_the_device_state() {
+    let mut readout = inserted_readout();
+    readout.device = "UDP bridge on 127.0.0.1:47000".to_owned();
+    readout.device_status = DeviceStatus::Stale { for_s: None };
+    let mut actions = Vec::new();
+    let mut harness = Harness::builder()
+        .with_size(egui::vec2(360.0, 440.0))
+        .build_ui(|ui| metrics_section(ui, &readout, &mut actions));
+    harness.run();
+    assert!(harness.query_by_label("device state").is_some());
+    assert!(harness.query_by_label("stale (no pose yet)").is_some());
+    assert!(harness.query_by_label("ok").is_none());
 }

@@ -154,7 +154,7 @@ fn trip_cause(s: &ServoState) -> Option<TripCause> {
 /// (`for_s: None`); [`DeviceMonitor`] knows it.
 pub fn device_status(s: &ServoState) -> DeviceStatus {
     let i = &s.safety.inputs;
-    if s.tick == 0 && s.time_s == 0.0 && *s == ServoState::default() {
+    if *s == ServoState::default() {
         return DeviceStatus::Starting;
     }
     if i.emergency_stop || s.safety.mode == SafetyMode::EmergencyStop {
@@ -195,8 +195,12 @@ impl DeviceMonitor {
         Self::default()
     }
 
-    /// Takes one state (in tick order; a state older than the latest one seen is ignored).
+    /// Takes one state (in tick order; a state older than the latest one seen is ignored, and
+    /// so is the empty state a servo shows before its first tick).
     pub fn observe(&mut self, s: &ServoState) {
+        if device_status(s) == DeviceStatus::Starting {
+            return;
+        }
         if self
             .latest
             .is_some_and(|l| s.tick < l.tick || (s.tick == l.tick && s.time_s <= l.time_s))
@@ -339,7 +343,12 @@ mod tests {
     fn monitor_times_a_stale_device_from_its_last_pose() {
         let mut m = DeviceMonitor::new();
         assert_eq!(m.status(), DeviceStatus::Starting);
+        // What the servo's state slot holds before its first tick is no fresh pose.
+        m.observe(&ServoState::default());
+        assert_eq!(m.status(), DeviceStatus::Starting);
         m.observe(&state(0, SafetyMode::RampingDown, stale()));
+        assert_eq!(m.status().to_string(), "stale (no pose yet)");
+        m.observe(&state(30, SafetyMode::Stopped, stale()));
         assert_eq!(m.status().to_string(), "stale (no pose yet)");
         m.observe(&state(100, SafetyMode::Normal, SafetyInputs::default()));
         assert_eq!(m.status(), DeviceStatus::Ok);

@@ -128,15 +128,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         .plan(&scene)
         .and_then(|plan| plan.check_duration(max_duration_s))
         .with_context(|| script_path.display().to_string())?;
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    }
-    let options = HeadlessOptions {
-        log: args.out.as_ref().map(|o| o.join("session.jsonl")),
-        scene_label: label,
-        max_duration_s,
-        ..HeadlessOptions::default()
-    };
+    let options = headless_options(args, label, max_duration_s)?;
     let result = run_headless(&scene, &script, SessionConfig::shipped()?, &options)?;
     report(args, &result, None)
 }
@@ -182,15 +174,7 @@ fn run_driven_cli(
         .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
         .context("the scene has no insertion_site landmark to place the device in front of")?;
     let origin = skin_point - clem_app::device::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
-    if let Some(out) = &args.out {
-        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
-    }
-    let options = HeadlessOptions {
-        log: args.out.as_ref().map(|o| o.join("session.jsonl")),
-        scene_label: label,
-        max_duration_s,
-        ..HeadlessOptions::default()
-    };
+    let options = headless_options(args, label, max_duration_s)?;
     let config = SessionConfig::shipped()?;
     let (result, counters) = match device {
         clem_app::DeviceChoice::Udp(addr) => {
@@ -219,6 +203,20 @@ fn run_driven_cli(
         }
     };
     report(args, &result, counters.map(|c| c.get().peers_rejected))
+}
+
+/// The options of a headless run: the log in `--out` (created here), the scene's label, the
+/// longest run allowed.
+fn headless_options(args: &SimArgs, label: String, max_duration_s: f64) -> Result<HeadlessOptions> {
+    if let Some(out) = &args.out {
+        std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    }
+    Ok(HeadlessOptions {
+        log: args.out.as_ref().map(|o| o.join("session.jsonl")),
+        scene_label: label,
+        max_duration_s,
+        ..HeadlessOptions::default()
+    })
 }
 
 /// Writes result.json (with --out) and prints the result as JSON or text.

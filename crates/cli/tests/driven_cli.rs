@@ -112,8 +112,9 @@ fn a_driven_run_reports_the_absurd_pose_the_intruder_and_the_silence() {
     assert!(safety["stale_periods"].as_u64().unwrap() >= 1, "{safety}");
     assert!(safety["peers_rejected"].as_u64().unwrap() >= 1, "{safety}");
     assert_eq!(safety["non_finite_forces"], 0, "{safety}");
-    let max = safety["max_rendered_force_n"].as_f64().unwrap();
-    assert!((0.0..=3.3).contains(&max), "{safety}");
+    // The stylus stays 5 mm in front of the skin and the absurd pose is refused: the device
+    // is never pushed.
+    assert_eq!(safety["max_rendered_force_n"], 0.0, "{safety}");
 }
 
 #[test]

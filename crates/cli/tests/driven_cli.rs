@@ -60,7 +60,9 @@ fn a_driven_run_reports_the_absurd_pose_the_intruder_and_the_silence() {
     driver.set_nonblocking(true).unwrap();
     // The stylus held 5 mm in front of the skin (device z = −35 mm: the skin is at −40 mm),
     // one pose per ms. Once clem's servo answers (its first force packet), 0.5 s later one
-    // pose at x = 1e308, at 0.7 s the intruder, and at 1.5 s the driver falls silent.
+    // poses at x = 1e308 for 30 ms, at 0.7 s the intruder, and at 1.5 s the driver falls
+    // silent. The absurd pose lasts 30 ms because clem keeps only the newest datagram per
+    // tick: on a loaded machine a single one can be overtaken before the servo reads it.
     let start = Instant::now();
     let mut seq = 0u64;
     let mut answered_at = None;
@@ -74,7 +76,11 @@ fn a_driven_run_reports_the_absurd_pose_the_intruder_and_the_silence() {
         if since >= 1500 || start.elapsed() > Duration::from_secs(20) {
             break;
         }
-        let x = if since == 500 { 1e308 } else { 0.0 };
+        let x = if (500..530).contains(&since) {
+            1e308
+        } else {
+            0.0
+        };
         driver.send(&pose(seq, DVec3::new(x, 0.0, -35.0))).unwrap();
         if since == 700 {
             intruder
@@ -107,7 +113,7 @@ fn a_driven_run_reports_the_absurd_pose_the_intruder_and_the_silence() {
         .map(|t| t["cause"].as_str().unwrap())
         .collect();
     assert!(causes.contains(&"pose_outside_workspace"), "{safety}");
-    // The driver falls silent at 2 s, a second before the run ends: a stale period.
+    // The driver falls silent 1.5 s after the first answer, before the 3 s run ends: a stale period.
     assert!(causes.contains(&"device_stale"), "{safety}");
     assert!(safety["stale_periods"].as_u64().unwrap() >= 1, "{safety}");
     assert!(safety["peers_rejected"].as_u64().unwrap() >= 1, "{safety}");

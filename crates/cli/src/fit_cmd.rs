@@ -3,12 +3,15 @@
 use crate::parse;
 use crate::plot::{FitCurve, plot_fit};
 use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum};
+use clap::{ArgGroup, Args, ValueEnum};
 use clem_geom::DVec3;
 use clem_io::{
-    IoError, ParamModel, ParamSet, read_mesh, read_points, read_profile_csv, save_param_set,
+    IoError, ParamModel, ParamSet, SetMaterial, read_mesh, read_points, read_profile_csv,
+    save_param_set,
 };
-use clem_model::fit::{FitModel, FitResult, ProfileSample, fit, fit_all, normalise};
+use clem_model::fit::{
+    FitModel, FitResult, ProfileSample, contact_displacement, fit, fit_all, normalise,
+};
 use clem_model::scan::{
     MeasureAlong, Sampling, ScanOptions, ScanProfile, ScanSurface, profile_from_scans,
 };
@@ -38,15 +41,16 @@ pub enum Along {
 
 /// Arguments of `clem fit`.
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("input").args(["profile", "rest"]).required(true)))]
 pub struct FitArgs {
     /// A measured profile: CSV with columns r_mm and displacement_mm.
-    #[arg(long, conflicts_with_all = ["rest", "pressed"], required_unless_present = "rest")]
+    #[arg(long, conflicts_with_all = ["rest", "pressed"], value_name = "FILE.csv")]
     profile: Option<PathBuf>,
     /// The scan at rest (mesh: OBJ, PLY, STL; or point cloud: PLY without faces, XYZ).
-    #[arg(long, requires_all = ["pressed", "contact"])]
+    #[arg(long, requires_all = ["pressed", "contact"], value_name = "FILE")]
     rest: Option<PathBuf>,
     /// The scan while pressed, in the same frame as --rest.
-    #[arg(long, requires = "rest")]
+    #[arg(long, requires = "rest", value_name = "FILE")]
     pressed: Option<PathBuf>,
     /// Where the indenter touched the rest surface, X,Y,Z in mm.
     #[arg(long, value_parser = parse::vec3, allow_hyphen_values = true)]
@@ -90,6 +94,20 @@ pub struct FitArgs {
     /// [default: the input files].
     #[arg(long)]
     source: Option<String>,
+    /// The force measured on the indenter at this profile, N: the set's indentation stiffness
+    /// is this over the displacement at the contact (the profile's value at its smallest
+    /// radius; for scans, the contact's displacement).
+    #[arg(long, value_parser = parse::positive)]
+    force_n: Option<f64>,
+    /// The LEM material the data came from, stored with the saved set: Young's modulus, MPa.
+    #[arg(long, value_parser = parse::positive, requires_all = ["length", "tension"])]
+    young: Option<f64>,
+    /// The LEM material: element rest length L0, mm.
+    #[arg(long, value_parser = parse::positive, requires_all = ["young", "tension"])]
+    length: Option<f64>,
+    /// The LEM material: surface tension k, N/mm.
+    #[arg(long, value_parser = parse::positive, requires_all = ["young", "length"])]
+    tension: Option<f64>,
 }
 
 /// Runs `clem fit`.
@@ -108,18 +126,29 @@ pub fn run(args: &FitArgs) -> Result<()> {
     }
     .with_context(|| input.clone())?;
     let source = args.source.clone().unwrap_or(input);
+    let stiffness = args.force_n.map(|force| {
+        let (_, depth_mm) = contact_displacement(&raw);
+        force / depth_mm.abs()
+    });
     if let Some(path) = &args.plot {
         draw(path, &source, &samples, &fits, args.radius)?;
     }
     if let Some(path) = &args.save {
         let best = &fits[0];
         let name = args.set.clone().unwrap_or_else(|| args.indenter.clone());
-        save_param_set(path, &name, &param_set(best, args, &source))?;
+        save_param_set(path, &name, &param_set(best, args, &source, stiffness))?;
     }
     if args.json {
-        println!("{}", report_json(args, &fits, scan.as_ref()));
+        let mut report = report_json(args, &fits, scan.as_ref());
+        if let Some(k) = stiffness {
+            report["stiffness_n_per_mm"] = k.into();
+        }
+        println!("{report}");
     } else {
         print_report(args, &fits, scan.as_ref(), &source);
+        if let Some(k) = stiffness {
+            println!("stiffness: {k:.4} N/mm (--force-n over the displacement at the contact)");
+        }
     }
     Ok(())
 }
@@ -200,7 +229,12 @@ fn load_surface(path: &Path) -> Result<ScanSurface> {
     Ok(ScanSurface::Points(read_points(path)?))
 }
 
-fn param_set(best: &FitResult, args: &FitArgs, source: &str) -> ParamSet {
+fn param_set(
+    best: &FitResult,
+    args: &FitArgs,
+    source: &str,
+    stiffness_n_per_mm: Option<f64>,
+) -> ParamSet {
     let v = |name| best.value(name).unwrap_or(f64::NAN);
     let model = match best.model {
         FitModel::Clem => ParamModel::Clem {
@@ -220,6 +254,15 @@ fn param_set(best: &FitResult, args: &FitArgs, source: &str) -> ParamSet {
         source: source.to_string(),
         rmse: Some(best.rmse),
         samples: Some(best.samples),
+        stiffness_n_per_mm,
+        material: match (args.young, args.length, args.tension) {
+            (Some(young_mpa), Some(length_mm), Some(tension_n_per_mm)) => Some(SetMaterial {
+                young_mpa,
+                length_mm,
+                tension_n_per_mm,
+            }),
+            _ => None,
+        },
     }
 }
 

@@ -24,7 +24,7 @@ mod volume;
 
 pub use error::IoError;
 pub use mesh::{MeshFormat, read_mesh, read_points, write_mesh};
-pub use params::{ParamFile, ParamModel, ParamSet, read_params, save_param_set};
+pub use params::{ParamFile, ParamModel, ParamSet, SetMaterial, read_params, save_param_set};
 pub use profile_csv::read_profile_csv;
 pub use volume::{
     CtVolume, FILL_HU, MAX_VOXELS, SeriesInfo, list_dicom_series, read_dicom_series, read_nifti,

@@ -15,6 +15,10 @@
 //! source = "where the data came from"
 //! rmse = 0.004              # optional: fit quality
 //! samples = 61              # optional: number of measured points
+//! stiffness_n_per_mm = 0.2  # optional: the indentation stiffness F/depth (the trainer needs it)
+//! young_mpa = 0.02          # optional, all three or none: the LEM material it was fitted to
+//! length_mm = 10.0
+//! tension_n_per_mm = 0.086
 //!
 //! [sets.finger]
 //! model = "continuum"
@@ -26,7 +30,8 @@
 //! ```
 //!
 //! [`read_params`] checks every set: each key known to its model and present, every number
-//! finite, `radius_mm`, `lambda_mm` and `contact_radius_mm` positive, `rmse` not negative and
+//! finite, `radius_mm`, `lambda_mm`, `contact_radius_mm`, `stiffness_n_per_mm` and the
+//! material's three values positive (the material all three or none), `rmse` not negative and
 //! `samples` a whole number. Each failure is one line naming the file, the set and the key.
 //! Whether a C-LEM set stays bounded on `[0, R]` is the model's question (`clem-model`), not
 //! the file's. [`save_param_set`] merges one set into a file, keeping the others, and replaces
@@ -46,7 +51,17 @@ const MAX_FILE_BYTES: u64 = 1 << 20;
 const HEADER: &str = "# clem parameter sets\n";
 
 /// The keys every set takes beside `model`, whatever its model.
-const COMMON_KEYS: [&str; 5] = ["radius_mm", "indenter", "source", "rmse", "samples"];
+const COMMON_KEYS: [&str; 9] = [
+    "radius_mm",
+    "indenter",
+    "source",
+    "rmse",
+    "samples",
+    "stiffness_n_per_mm",
+    "young_mpa",
+    "length_mm",
+    "tension_n_per_mm",
+];
 
 /// The parameters of one deformation model, tagged by `model` in the file.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -103,6 +118,26 @@ pub struct ParamSet {
     /// The number of measured points the set was fitted to, if known.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub samples: Option<usize>,
+    /// The indentation stiffness under this indenter, N/mm: the force on the indenter per mm of
+    /// depth at the contact (measured with `clem fit --force-n`, or for a LEM reference its
+    /// reaction force per depth). The trainer renders the skin with it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stiffness_n_per_mm: Option<f64>,
+    /// The long-element material the set was fitted to, when it came from a LEM reference.
+    #[serde(flatten, default, skip_serializing_if = "Option::is_none")]
+    pub material: Option<SetMaterial>,
+}
+
+/// The long-element material of a LEM reference (keys `young_mpa`, `length_mm`,
+/// `tension_n_per_mm` of the set).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SetMaterial {
+    /// Young's modulus E, N/mm² (MPa).
+    pub young_mpa: f64,
+    /// Rest length L0 of the long elements, mm.
+    pub length_mm: f64,
+    /// Surface tension k, N/mm.
+    pub tension_n_per_mm: f64,
 }
 
 /// The contents of a parameter file: its sets by name.
@@ -350,7 +385,28 @@ fn set_from_table(mut fields: toml::Table) -> Result<ParamSet, String> {
         source: text(&mut fields, "source")?,
         rmse: optional_number(&mut fields, "rmse")?,
         samples: optional_count(&mut fields, "samples")?,
+        stiffness_n_per_mm: optional_number(&mut fields, "stiffness_n_per_mm")?,
+        material: material(&mut fields)?,
     })
+}
+
+/// The material keys: all three, or none.
+fn material(fields: &mut toml::Table) -> Result<Option<SetMaterial>, String> {
+    let young = optional_number(fields, "young_mpa")?;
+    let length = optional_number(fields, "length_mm")?;
+    let tension = optional_number(fields, "tension_n_per_mm")?;
+    match (young, length, tension) {
+        (Some(young_mpa), Some(length_mm), Some(tension_n_per_mm)) => Ok(Some(SetMaterial {
+            young_mpa,
+            length_mm,
+            tension_n_per_mm,
+        })),
+        (None, None, None) => Ok(None),
+        _ => Err(
+            "the material needs all three of `young_mpa`, `length_mm` and `tension_n_per_mm`, or none"
+                .to_string(),
+        ),
+    }
 }
 
 /// The number under `key` (a TOML float or integer), which must be present.
@@ -417,7 +473,7 @@ fn check_set(name: &str, set: &ParamSet) -> Result<(), String> {
     if name.is_empty() {
         return Err("a parameter set needs a non-empty name".to_string());
     }
-    let mut numbers: Vec<(&str, f64, Range)> = Vec::with_capacity(6);
+    let mut numbers: Vec<(&str, f64, Range)> = Vec::with_capacity(10);
     match set.model {
         ParamModel::Clem { alpha, c1, c2 } => {
             numbers.push(("alpha", alpha, Range::Any));
@@ -435,6 +491,14 @@ fn check_set(name: &str, set: &ParamSet) -> Result<(), String> {
     numbers.push(("radius_mm", set.radius_mm, Range::Positive));
     if let Some(rmse) = set.rmse {
         numbers.push(("rmse", rmse, Range::NotNegative));
+    }
+    if let Some(k) = set.stiffness_n_per_mm {
+        numbers.push(("stiffness_n_per_mm", k, Range::Positive));
+    }
+    if let Some(m) = set.material {
+        numbers.push(("young_mpa", m.young_mpa, Range::Positive));
+        numbers.push(("length_mm", m.length_mm, Range::Positive));
+        numbers.push(("tension_n_per_mm", m.tension_n_per_mm, Range::Positive));
     }
     for (key, value, range) in numbers {
         if !value.is_finite() {
@@ -504,6 +568,10 @@ indenter = "needle"       # what it was measured with
 source = "free text: where the data came from"
 rmse = 0.004              # optional fit quality
 samples = 61              # optional
+stiffness_n_per_mm = 0.2  # optional
+young_mpa = 0.02          # optional: all three or none
+length_mm = 10
+tension_n_per_mm = 0.086
 [sets.finger]
 model = "continuum"
 lambda_mm = 4.0           # continuum only
@@ -525,6 +593,12 @@ source = "..."
             source: "free text: where the data came from".into(),
             rmse: Some(0.004),
             samples: Some(61),
+            stiffness_n_per_mm: Some(0.2),
+            material: Some(SetMaterial {
+                young_mpa: 0.02,
+                length_mm: 10.0,
+                tension_n_per_mm: 0.086,
+            }),
         }
     }
 
@@ -539,6 +613,8 @@ source = "..."
             source: "...".into(),
             rmse: None,
             samples: None,
+            stiffness_n_per_mm: None,
+            material: None,
         }
     }
 
@@ -822,6 +898,12 @@ source = "..."
                 "contact_radius_mm = -1e-3",
                 "contact_radius_mm",
             ),
+            (
+                "stiffness_n_per_mm = 0.2",
+                "stiffness_n_per_mm = 0",
+                "stiffness_n_per_mm",
+            ),
+            ("young_mpa = 0.02", "young_mpa = -0.02", "young_mpa"),
         ] {
             let msg = error_of(&edited(from, to));
             assert!(
@@ -829,6 +911,8 @@ source = "..."
                 "{to}: {msg}"
             );
         }
+        let msg = error_of(&edited("length_mm = 10\n", ""));
+        assert!(msg.contains("needs all three of `young_mpa`"), "{msg}");
         let msg = error_of(&edited("rmse = 0.004", "rmse = -0.1"));
         assert!(msg.contains("key `rmse` must not be negative"), "{msg}");
         // Negative C-LEM constants are legitimate fits.

@@ -108,13 +108,7 @@ pub fn normalise(raw: &[(f64, f64)]) -> Result<Vec<ProfileSample>, FitError> {
     }
     let mut sorted = raw.to_vec();
     sorted.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let r0 = sorted[0].0;
-    let at_contact: Vec<f64> = sorted
-        .iter()
-        .take_while(|s| s.0 == r0)
-        .map(|s| s.1)
-        .collect();
-    let d0 = at_contact.iter().sum::<f64>() / at_contact.len() as f64;
+    let (r0, d0) = contact_displacement(&sorted);
     if d0 == 0.0 {
         return Err(FitError::ZeroAtContact { r_mm: r0 });
     }
@@ -125,6 +119,18 @@ pub fn normalise(raw: &[(f64, f64)]) -> Result<Vec<ProfileSample>, FitError> {
             weight: d / d0,
         })
         .collect())
+}
+
+/// The smallest radius of `raw` `(r_mm, displacement_mm)` samples and the mean displacement
+/// there (the displacement at the contact, which [`normalise`] divides by), mm; `(∞, 0)` for
+/// no samples. The samples need not be sorted.
+pub fn contact_displacement(raw: &[(f64, f64)]) -> (f64, f64) {
+    let r0 = raw.iter().map(|s| s.0).fold(f64::INFINITY, f64::min);
+    let (sum, count) = raw
+        .iter()
+        .filter(|s| s.0 == r0)
+        .fold((0.0, 0usize), |(sum, n), s| (sum + s.1, n + 1));
+    (r0, if count == 0 { 0.0 } else { sum / count as f64 })
 }
 
 /// One fitted parameter with its standard error (from the Jacobian at the optimum).

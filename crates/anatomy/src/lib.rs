@@ -30,7 +30,10 @@ pub use error::AnatomyError;
 pub use marching_cubes::marching_cubes;
 pub use phantom::{Phantom, PhantomOptions, thorax_phantom};
 pub use scene::{Scene, SceneFile, Tissue, TissueRole};
-pub use scene_build::{LabelMap, SceneOptions, SceneReport, phantom_scene, scene_from_ct};
+pub use scene_build::{
+    CLAVICLE_SEARCH_MM, LabelMap, SceneOptions, SceneReport, clavicle_point_from_bone,
+    phantom_scene, scene_from_ct,
+};
 pub use scene_dir::{
     BUILTIN_SURFACE, PHANTOM_SCENE_VERSION, SCENE_FILE, builtin_scene, builtin_scene_dir,
     default_cache_root, read_scene, write_scene,

@@ -158,8 +158,8 @@ pub struct Phantom {
     pub ct: Volume<f32>,
     /// The label map on the same grid (values `LABEL_*`).
     pub labels: Volume<u8>,
-    /// Named landmarks in the scene frame (LPS mm): `insertion_site`, `vein_target`,
-    /// `artery_target`, `pleura_target`, `sternal_notch`.
+    /// Named landmarks in the scene frame (LPS mm): `insertion_site`, `clavicle_point`,
+    /// `vein_target`, `artery_target`, `pleura_target`, `sternal_notch`.
     pub landmarks: Vec<(String, DVec3)>,
 }
 
@@ -353,6 +353,41 @@ impl Near {
             rib: segments_near(&anatomy.rib, y, z),
         }
     }
+}
+
+/// The point of a polyline nearest to `p` (`p` itself for an empty line).
+pub(crate) fn nearest_on_polyline(line: &[DVec3], p: DVec3) -> DVec3 {
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            a + ab * t
+        })
+        .min_by(|a, b| a.distance_squared(p).total_cmp(&b.distance_squared(p)))
+        .or_else(|| line.first().copied())
+        .unwrap_or(p)
+}
+
+/// The skin point over `p` (a point inside the body): `p` moved out along the gradient of the
+/// body's depth `depth` (mm, positive inside) by its depth, repeated until it is on the skin
+/// (the depth of these analytic bodies is first order, so a few steps suffice).
+pub(crate) fn skin_point_over(depth: impl Fn(DVec3) -> f64, p: DVec3) -> DVec3 {
+    const H: f64 = 1e-3;
+    let mut q = p;
+    for _ in 0..8 {
+        let d = depth(q);
+        if d.abs() < 1e-6 {
+            break;
+        }
+        let gradient = DVec3::new(
+            depth(q + DVec3::X * H) - depth(q - DVec3::X * H),
+            depth(q + DVec3::Y * H) - depth(q - DVec3::Y * H),
+            depth(q + DVec3::Z * H) - depth(q - DVec3::Z * H),
+        ) / (2.0 * H);
+        q -= gradient.normalize_or_zero() * d;
+    }
+    q
 }
 
 /// Distance from `p` to a set of segments (infinite for none).
@@ -647,8 +682,15 @@ fn landmarks(anatomy: &Anatomy) -> Vec<(String, DVec3)> {
         })
         .max_by(|a, b| a.z.total_cmp(&b.z))
         .unwrap_or(DVec3::new(cx, cy, cz + az - PLEURA_MM / 2.0));
+    // The clavicle point: the skin over the point of the clavicle's axis nearest the insertion
+    // site (where the trainee palpates the bone before puncturing).
+    let clavicle_point = skin_point_over(
+        |p| depth_mm(p.x, p.y),
+        nearest_on_polyline(&anatomy.clavicle, insertion),
+    );
     vec![
         ("insertion_site".to_owned(), insertion),
+        ("clavicle_point".to_owned(), clavicle_point),
         ("vein_target".to_owned(), vein_target),
         ("artery_target".to_owned(), artery_target),
         ("pleura_target".to_owned(), pleura_target),
@@ -718,6 +760,7 @@ mod tests {
             "artery_target",
             "pleura_target",
             "sternal_notch",
+            "clavicle_point",
         ] {
             assert!(names.contains(&want), "{names:?}");
         }
@@ -893,6 +936,23 @@ mod tests {
         let notch = at("sternal_notch");
         assert_eq!(label_at(p, notch + DVec3::new(0.0, 0.7, 0.0)), LABEL_SKIN);
         assert_eq!(label_at(p, notch - DVec3::new(0.0, 1.5, 0.0)), LABEL_AIR);
+        // The clavicle point: on the skin, over the clavicle above the insertion site (a few
+        // mm medial of it, where the rising axis comes nearest), with the bone 6–14 mm under
+        // it (its centre 13–17 mm deep, radius 6.5 mm).
+        let cp = at("clavicle_point");
+        assert_eq!(label_at(p, cp + DVec3::new(0.0, 0.7, 0.0)), LABEL_SKIN);
+        assert_eq!(label_at(p, cp - DVec3::new(0.0, 1.5, 0.0)), LABEL_AIR);
+        assert!((cp.x - ins.x).abs() < 5.0, "{cp} {ins}");
+        assert!((cp.z - clavicle.z).abs() < 2.0, "{cp} {clavicle}");
+        let inward = (clavicle - cp).normalize();
+        let bone_at = (1..=80)
+            .map(|n| f64::from(n) * 0.25)
+            .find(|&d| label_at(p, cp + inward * d) == LABEL_CLAVICLE)
+            .unwrap();
+        assert!(
+            (6.0..=14.0).contains(&bone_at),
+            "bone {bone_at} mm under {cp}"
+        );
         // The vein target is deeper than the clavicle and shallower than the pleura.
         assert!(at("vein_target").y > clavicle.y && at("vein_target").y < pl.y);
     }

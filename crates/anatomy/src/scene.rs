@@ -141,13 +141,17 @@ pub mod landmark {
     pub const PLEURA_TARGET: &str = "pleura_target";
     /// The suprasternal (jugular) notch on the skin.
     pub const STERNAL_NOTCH: &str = "sternal_notch";
+    /// On the skin over the clavicle, nearest the insertion site (over the point of the
+    /// clavicle's axis nearest it): where the trainee palpates the bone before puncturing.
+    pub const CLAVICLE_POINT: &str = "clavicle_point";
     /// Every standard landmark.
-    pub const ALL: [&str; 5] = [
+    pub const ALL: [&str; 6] = [
         INSERTION_SITE,
         VEIN_TARGET,
         ARTERY_TARGET,
         PLEURA_TARGET,
         STERNAL_NOTCH,
+        CLAVICLE_POINT,
     ];
 }
 

@@ -29,6 +29,9 @@ pub struct SceneOptions {
     pub opening_mm: f64,
     /// Surface smoothing and decimation for every tissue.
     pub surface: SurfaceOptions,
+    /// Landmarks the caller knows (e.g. the insertion site, `NAME`, mm): placed as given and
+    /// never replaced by one the data defines; the clavicle point is found from them.
+    pub landmarks: Vec<(String, DVec3)>,
 }
 
 impl Default for SceneOptions {
@@ -44,6 +47,7 @@ impl Default for SceneOptions {
                 smooth_iterations: 10,
                 target_triangles: Some(400_000),
             },
+            landmarks: Vec::new(),
         }
     }
 }
@@ -72,10 +76,13 @@ pub struct SceneReport {
 
 /// Builds a scene from a CT: the skin (the body's outer surface, table detached, cavities
 /// filled), bone (hysteresis threshold; vessel label masks excluded), lung (air inside the
-/// body), and one tissue per structure in `labels`. Landmarks that the data defines are
-/// placed: `vein_target` and `artery_target` at the deepest point of the first vein and
-/// artery masks, `pleura_target` at the lung apex; the others (the insertion site, the
-/// sternal notch) need the caller. `progress` hears each step.
+/// body), and one tissue per structure in `labels`. The caller's landmarks
+/// ([`SceneOptions::landmarks`]) are placed first; landmarks that the data defines are added
+/// where the caller gave none: `vein_target` and `artery_target` at the deepest point of the
+/// first vein and artery masks, `pleura_target` at the lung apex, and `clavicle_point` over a
+/// clavicle-like bone near the caller's `insertion_site` (see [`clavicle_point_from_bone`];
+/// without an insertion site, or with no such bone, a note says to give it). The insertion
+/// site and the sternal notch need the caller. `progress` hears each step.
 pub fn scene_from_ct(
     name: &str,
     ct: &Volume<f32>,
@@ -86,6 +93,7 @@ pub fn scene_from_ct(
     let mut report = SceneReport::default();
     let mut scene = Scene {
         name: name.to_owned(),
+        landmarks: options.landmarks.clone(),
         ..Scene::default()
     };
     progress("body mask");
@@ -152,6 +160,22 @@ pub fn scene_from_ct(
             TissueRole::Bone,
             mask_surface(&bone, &options.surface)?,
         ));
+        if scene.landmark(landmark::CLAVICLE_POINT).is_none() {
+            match scene.landmark(landmark::INSERTION_SITE) {
+                Some(insertion) => match clavicle_point_from_bone(&bone, &body, insertion) {
+                    Some(p) => scene.set_landmark(landmark::CLAVICLE_POINT, p),
+                    None => report.notes.push(format!(
+                        "clavicle_point: no clavicle-like bone within {CLAVICLE_SEARCH_MM} mm \
+                         above the insertion site (give it with --landmark)"
+                    )),
+                },
+                None => report.notes.push(
+                    "clavicle_point: found from the bone only with an insertion_site \
+                     (give either with --landmark)"
+                        .to_owned(),
+                ),
+            }
+        }
     } else {
         report.notes.push(format!(
             "no bone: no component at or above {} HU with cortex at {} HU",
@@ -168,7 +192,9 @@ pub fn scene_from_ct(
             TissueRole::Lung,
             mask_surface(&lung, &options.surface)?,
         ));
-        if let Some(apex) = extreme_point(&lung, DVec3::Z) {
+        if scene.landmark(landmark::PLEURA_TARGET).is_none()
+            && let Some(apex) = extreme_point(&lung, DVec3::Z)
+        {
             scene.set_landmark(landmark::PLEURA_TARGET, apex);
         }
     } else {
@@ -206,6 +232,90 @@ pub fn scene_from_ct(
             .push(Tissue::new(label_name.clone(), *role, mesh));
     }
     Ok((scene, report))
+}
+
+/// How far from the insertion site the clavicle is looked for, mm (the infraclavicular
+/// insertion site lies 1–2 cm below the clavicle's lower edge, and the bone is 1–2 cm thick).
+pub const CLAVICLE_SEARCH_MM: f64 = 50.0;
+
+/// The skin point over a clavicle-like bone nearest `insertion` (mm): the bone voxel nearest
+/// the insertion site among those above it (higher z) within [`CLAVICLE_SEARCH_MM`]; the
+/// bone's cross-section in the sagittal slab through that voxel (±2 mm in x, within 12 mm of
+/// it); and the body's surface voxel nearest that section's centre. The bone is clavicle-like
+/// when the section is a rod's (at most 25 mm across — an adult clavicle is about 1–2 cm thick,
+/// Gray's Anatomy), the bone continues 10 mm medially and laterally (it runs across the body),
+/// and its centre lies within 30 mm of the skin (the clavicle is subcutaneous). `None` when no
+/// bone passes these tests.
+pub fn clavicle_point_from_bone(
+    bone: &Volume<bool>,
+    body: &Volume<bool>,
+    insertion: DVec3,
+) -> Option<DVec3> {
+    let points = |mask: &Volume<bool>, keep: &dyn Fn(DVec3) -> bool| -> Vec<DVec3> {
+        let [nx, ny, _] = mask.dims();
+        mask.data()
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| **m)
+            .map(|(n, _)| {
+                mask.index_to_world(
+                    (n % nx) as f64,
+                    ((n / nx) % ny) as f64,
+                    (n / (nx * ny)) as f64,
+                )
+            })
+            .filter(|p| keep(*p))
+            .collect()
+    };
+    let near = points(bone, &|p| {
+        p.z > insertion.z && p.distance(insertion) <= CLAVICLE_SEARCH_MM
+    });
+    let seed = near
+        .iter()
+        .copied()
+        .min_by(|a, b| a.distance(insertion).total_cmp(&b.distance(insertion)))?;
+    let in_section = |p: &DVec3, x: f64| {
+        (p.x - x).abs() <= 2.0 && DVec3::new(0.0, p.y - seed.y, p.z - seed.z).length() <= 12.0
+    };
+    let section: Vec<DVec3> = near
+        .iter()
+        .copied()
+        .filter(|p| in_section(p, seed.x))
+        .collect();
+    let centre = section.iter().copied().sum::<DVec3>() / section.len().max(1) as f64;
+    let across = section
+        .iter()
+        .map(|p| DVec3::new(0.0, p.y - centre.y, p.z - centre.z).length())
+        .fold(0.0, f64::max);
+    let continues = [-10.0, 10.0].into_iter().all(|dx| {
+        let x = seed.x + dx;
+        !points(bone, &|p| in_section(&p, x)).is_empty()
+    });
+    if 2.0 * across > 25.0 || !continues {
+        return None;
+    }
+    // The body's surface voxels: inside, with an outside 6-neighbour.
+    let [nx, ny, nz] = body.dims();
+    let data = body.data();
+    let surface = points(body, &|p| p.distance(centre) <= 30.0)
+        .into_iter()
+        .filter(|p| {
+            let g = body.world_to_index(*p).round();
+            let (i, j, k) = (g.x as usize, g.y as usize, g.z as usize);
+            let outside = |i: usize, j: usize, k: usize| {
+                i >= nx || j >= ny || k >= nz || !data[i + nx * (j + ny * k)]
+            };
+            i == 0
+                || j == 0
+                || k == 0
+                || outside(i + 1, j, k)
+                || outside(i - 1, j, k)
+                || outside(i, j + 1, k)
+                || outside(i, j - 1, k)
+                || outside(i, j, k + 1)
+                || outside(i, j, k - 1)
+        });
+    surface.min_by(|a, b| a.distance(centre).total_cmp(&b.distance(centre)))
 }
 
 /// The distinct positive integer values of a label map with a name for each: the map's name

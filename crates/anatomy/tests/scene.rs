@@ -39,7 +39,11 @@ fn phantom_scene_has_every_role_and_landmark_in_place() {
     assert!(caster(TissueRole::Artery).contains(at(landmark::ARTERY_TARGET)));
     assert!(!caster(TissueRole::Vein).contains(at(landmark::ARTERY_TARGET)));
     let skin = caster(TissueRole::Skin);
-    for name in [landmark::INSERTION_SITE, landmark::STERNAL_NOTCH] {
+    for name in [
+        landmark::INSERTION_SITE,
+        landmark::STERNAL_NOTCH,
+        landmark::CLAVICLE_POINT,
+    ] {
         let d = skin.nearest_point(at(name), 10.0).unwrap().distance_mm;
         assert!(d < 1.0, "{name} is {d} mm off the skin");
     }
@@ -174,4 +178,55 @@ fn popi_scene_has_skin_bone_and_lung() {
     let (lo, hi) = lung.bounds().unwrap();
     assert!(skin.contains((lo + hi) / 2.0));
     assert!(scene.landmark(landmark::PLEURA_TARGET).is_some());
+}
+
+#[test]
+fn scene_from_ct_finds_the_clavicle_point_over_the_bone_near_the_insertion_site() {
+    let phantom = thorax_phantom(&PhantomOptions {
+        voxel_mm: 2.0,
+        ..PhantomOptions::default()
+    })
+    .unwrap();
+    let insertion = phantom.landmark(landmark::INSERTION_SITE).unwrap();
+    let options = SceneOptions {
+        landmarks: vec![(landmark::INSERTION_SITE.to_owned(), insertion)],
+        ..SceneOptions::default()
+    };
+    let (scene, report) =
+        scene_from_ct("phantom-ct", &phantom.ct, &[], &options, &mut |_| ()).unwrap();
+    assert_eq!(scene.landmark(landmark::INSERTION_SITE), Some(insertion));
+    let found = scene
+        .landmark(landmark::CLAVICLE_POINT)
+        .unwrap_or_else(|| panic!("no clavicle point: {report:?}"));
+    // Within two voxels of the phantom's analytic clavicle point, on the skin.
+    let truth = phantom.landmark(landmark::CLAVICLE_POINT).unwrap();
+    assert!(found.distance(truth) < 4.0, "{found} vs {truth}");
+    let skin = RayCaster::new(&scene.tissue(TissueRole::Skin).unwrap().mesh).unwrap();
+    let d = skin.nearest_point(found, 10.0).unwrap().distance_mm;
+    assert!(d < 2.0, "{d} mm off the skin");
+    // Without an insertion site there is nothing to be near: a note, no landmark.
+    let (scene, report) = scene_from_ct(
+        "phantom-ct",
+        &phantom.ct,
+        &[],
+        &SceneOptions::default(),
+        &mut |_| (),
+    )
+    .unwrap();
+    assert!(scene.landmark(landmark::CLAVICLE_POINT).is_none());
+    assert!(
+        report.notes.iter().any(|n| n.contains("clavicle_point")),
+        "{report:?}"
+    );
+    // An insertion site far from any bone (below the box's ribs, 60 mm lateral of the body):
+    // refused, not guessed.
+    let options = SceneOptions {
+        landmarks: vec![(
+            landmark::INSERTION_SITE.to_owned(),
+            DVec3::new(-150.0, -10.0, -95.0),
+        )],
+        ..SceneOptions::default()
+    };
+    let (scene, _) = scene_from_ct("phantom-ct", &phantom.ct, &[], &options, &mut |_| ()).unwrap();
+    assert!(scene.landmark(landmark::CLAVICLE_POINT).is_none());
 }

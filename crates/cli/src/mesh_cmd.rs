@@ -150,17 +150,15 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
             smooth_iterations: if args.smooth > 0 { args.smooth } else { 10 },
             target_triangles: Some(args.max_triangles),
         },
+        landmarks,
         ..SceneOptions::default()
     };
     let name = stem(&args.ct);
     let t = Instant::now();
-    let (mut scene, report) = scene_from_ct(&name, &ct.volume, &labels, &options, &mut |step| {
+    let (scene, report) = scene_from_ct(&name, &ct.volume, &labels, &options, &mut |step| {
         spinner.set_message(step.to_owned());
     })
     .with_context(|| format!("cannot build a scene from {}", args.ct.display()))?;
-    for (n, p) in landmarks {
-        scene.set_landmark(&n, p);
-    }
     let build_s = t.elapsed().as_secs_f64();
     spinner.set_message(format!("writing {}", dir.display()));
     write_scene(&scene, dir)?;

@@ -198,9 +198,10 @@ fn withdrawal_and_a_second_attempt_are_counted() {
 #[test]
 fn palpation_feels_the_clavicle_as_a_stiffer_layer() {
     let mut session = Session::new(scene(), SessionConfig::shipped().unwrap()).unwrap();
-    // Over the clavicle: 13–17 mm under the skin at the middle third; press straight in.
-    let site = at(landmark::INSERTION_SITE) + DVec3::new(0.0, 0.0, 19.0);
+    // At the clavicle point (the bone's centre 13–17 mm under the skin): press straight in.
+    let site = at(landmark::CLAVICLE_POINT);
     let skin = session.index().skin().nearest_point(site, 30.0).unwrap();
+    assert!(skin.distance_mm < 1.0, "{} mm off the skin", skin.distance_mm);
     let normal = session.index().skin_normal(skin.triangle);
     let q = orientation_for(-normal);
     let mut curve = Vec::new();

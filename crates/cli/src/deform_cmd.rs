@@ -3,7 +3,7 @@
 use crate::model_args::{ModelArgs, jump_note};
 use crate::parse;
 use anyhow::Result;
-use clap::Args;
+use clap::{ArgGroup, Args};
 use clem_geom::DVec3;
 use clem_io::{MeshFormat, read_mesh, write_mesh};
 use clem_model::Deformer;
@@ -11,6 +11,7 @@ use std::path::PathBuf;
 
 /// Arguments of `clem deform`.
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("model_source").args(["model", "params"]).required(true)))]
 pub struct DeformArgs {
     /// The rest mesh (OBJ, PLY, STL).
     #[arg(long)]

@@ -47,7 +47,7 @@ pub struct LemArgs {
     /// Surface tension k, N/mm.
     #[arg(long, value_parser = parse::positive)]
     tension: f64,
-    /// How far the pressed element is pushed into the tissue, mm (ΔL = −depth).
+    /// How far the pressed element is pushed into the tissue, mm (ΔL = -depth).
     #[arg(long, value_parser = parse::finite, allow_hyphen_values = true)]
     depth: f64,
     /// Keep the tissue volume (eq. 5) with the fluid pressure ΔP as an unknown.

@@ -4,6 +4,7 @@
 mod bench;
 mod deform_cmd;
 mod fit_cmd;
+mod help;
 mod lem_cmd;
 mod mesh_cmd;
 mod model_args;
@@ -13,6 +14,7 @@ mod plot;
 mod profile_cmd;
 mod render_cmd;
 mod sim_cmd;
+mod trace_plot;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -20,31 +22,55 @@ use std::process::ExitCode;
 /// Real-time skin deformation (C-LEM) for haptic medical simulators. Without a command:
 /// the trainer window on the built-in phantom (`clem sim`).
 #[derive(Debug, Parser)]
-#[command(name = "clem", version, about, long_about = None)]
+#[command(name = "clem", version, about, long_about = None, after_help = TOP_HELP)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
 }
 
+/// The end of `clem --help`: what bare `clem` does, and where to start.
+const TOP_HELP: &str = "\
+Without a command, `clem` opens the trainer window on the built-in phantom (the mouse is the
+stylus), the same as `clem sim`; without a display it says so and points to `clem render` and
+`clem sim --headless`. Each command's --help ends with examples.
+
+Examples:
+  # The trainer window on the built-in phantom, the mouse as the stylus
+  clem
+  # A scripted needle insertion without a window, as JSON
+  clem sim --headless --script examples/infraclavicular.toml --json
+  # The synthetic chest CT, then its skin as a mesh
+  clem phantom --out phantom.nii.gz
+  clem mesh --ct phantom.nii.gz --iso -300 --skin --out skin.obj";
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Tabulate a deformation profile w(r) as CSV `r_mm,weight`.
+    #[command(after_help = help::PROFILE)]
     Profile(profile_cmd::ProfileArgs),
     /// Solve the discrete Long Element Method on a grid or a mesh for one pressed element.
+    #[command(after_help = help::LEM)]
     Lem(lem_cmd::LemArgs),
     /// Deform a mesh by eq. 17 for one contact and write it (same vertex order and faces).
+    #[command(after_help = help::DEFORM)]
     Deform(deform_cmd::DeformArgs),
     /// Fit deformation parameters to a measured profile (CSV) or to two scans (rest, pressed).
+    #[command(after_help = help::FIT)]
     Fit(fit_cmd::FitArgs),
-    /// Extract an isosurface (e.g. the skin at −300 HU) from a CT as a mesh file.
+    /// Extract an isosurface (e.g. the skin at -300 HU) from a CT as a mesh file.
+    #[command(after_help = help::MESH)]
     Mesh(mesh_cmd::MeshArgs),
     /// Measure the headline speed figures, each beside its baseline.
+    #[command(after_help = help::BENCH)]
     Bench(bench::BenchArgs),
     /// Write the synthetic CT phantom of the right upper chest (and its label map) as NIfTI.
+    #[command(after_help = help::PHANTOM)]
     Phantom(phantom_cmd::PhantomArgs),
     /// The puncture procedure: headless scripted runs (--headless --script) and replays.
+    #[command(after_help = help::SIM)]
     Sim(sim_cmd::SimArgs),
     /// Render a scene offscreen to PNG (skin opacity, stereo, a contact pressing the skin).
+    #[command(after_help = help::RENDER)]
     Render(render_cmd::RenderArgs),
 }
 
@@ -81,11 +107,22 @@ fn clap_error(e: clap::Error) -> ExitCode {
         ErrorKind::DisplayHelp
         | ErrorKind::DisplayVersion
         | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
-            print!("{}", e.render());
+            let text = e.render().to_string();
+            // An `after_help` ends without a line break.
+            if text.ends_with('\n') {
+                print!("{text}");
+            } else {
+                println!("{text}");
+            }
             ExitCode::SUCCESS
         }
         _ => {
             let text = e.render().to_string();
+            let text = if e.kind() == ErrorKind::MissingRequiredArgument {
+                alternatives(&text)
+            } else {
+                text
+            };
             let message = text
                 .split("\n\nUsage:")
                 .next()
@@ -98,6 +135,41 @@ fn clap_error(e: clap::Error) -> ExitCode {
             ExitCode::from(2)
         }
     }
+}
+
+/// clap writes a required group as `<--a <A>|--b <B>>`: this spells it `--a <A> or --b <B>`,
+/// so a "required" error names every form that would do.
+fn alternatives(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(start) = rest.find("<--") {
+        out.push_str(&rest[..start]);
+        // The group's closing '>' is the first one not closing a value name inside it.
+        let group = &rest[start + 1..];
+        let mut depth = 0usize;
+        let mut end = None;
+        for (i, c) in group.char_indices() {
+            match c {
+                '<' => depth += 1,
+                '>' if depth == 0 => {
+                    end = Some(i);
+                    break;
+                }
+                '>' => depth -= 1,
+                _ => {}
+            }
+        }
+        let Some(end) = end else {
+            out.push_str(&rest[start..]);
+            return out;
+        };
+        out.push('(');
+        out.push_str(&group[..end].split('|').collect::<Vec<_>>().join(" or "));
+        out.push(')');
+        rest = &group[end + 1..];
+    }
+    out.push_str(rest);
+    out
 }
 
 /// The error and its causes joined by ": ", leaving out a cause whose text the message
@@ -120,4 +192,21 @@ fn render(e: &anyhow::Error) -> String {
 /// Collapses line breaks and runs of spaces so an error is exactly one line.
 fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::alternatives;
+
+    #[test]
+    fn a_required_group_reads_as_alternatives() {
+        assert_eq!(
+            alternatives("not provided:\n  <--profile <FILE.csv>|--rest <FILE>>\n"),
+            "not provided:\n  (--profile <FILE.csv> or --rest <FILE>)\n"
+        );
+        assert_eq!(
+            alternatives("not provided: --out <FILE>"),
+            "not provided: --out <FILE>"
+        );
+    }
 }

@@ -2,7 +2,7 @@
 //! with `--scene DIR` a whole scene (skin, bone, lung and label-mask tissues).
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{ArgGroup, Args};
 use clem_anatomy::{
     LabelMap, SceneOptions, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, TissueRole, body_mask,
     marching_cubes, scene_from_ct, taubin_smooth, write_scene,
@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 /// Arguments of `clem mesh`.
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("output").args(["out", "scene"]).required(true)))]
 pub struct MeshArgs {
     /// The CT: a folder of DICOM files, or a NIfTI file (.nii, .nii.gz).
     #[arg(long)]
@@ -22,8 +23,8 @@ pub struct MeshArgs {
     /// The DICOM series to read when the folder holds several (SeriesInstanceUID).
     #[arg(long)]
     series: Option<String>,
-    /// The iso-value, HU (e.g. −300 for the skin against air, +200 for bone). With --scene:
-    /// the skin level (default −300).
+    /// The iso-value, HU (e.g. -300 for the skin against air, +200 for bone). With --scene:
+    /// the skin level (default -300).
     #[arg(long, allow_hyphen_values = true, value_parser = crate::parse::finite)]
     iso: Option<f64>,
     /// Only the skin: the outer surface of the body (the largest component above --iso, with
@@ -34,11 +35,11 @@ pub struct MeshArgs {
     #[arg(long, default_value_t = 0)]
     smooth: usize,
     /// The mesh to write (OBJ, PLY, STL by extension), in patient LPS mm.
-    #[arg(long, required_unless_present = "scene", conflicts_with = "scene")]
+    #[arg(long, conflicts_with = "scene", value_name = "FILE")]
     out: Option<PathBuf>,
     /// Write a scene folder instead: skin, bone, lung, one tissue per label mask, and
     /// scene.toml with the landmarks found.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     scene: Option<PathBuf>,
     /// Label masks or multi-label maps (NIfTI) for the scene, one tissue per label, as FILE
     /// or FILE:ROLE (skin, fat, muscle, bone, vein, artery, lung); without a role it is
@@ -46,7 +47,7 @@ pub struct MeshArgs {
     #[arg(long, num_args = 1.., requires = "scene")]
     labels: Vec<String>,
     /// A landmark for the scene, NAME=X,Y,Z in mm (e.g. insertion_site=-60,5,-30).
-    #[arg(long, requires = "scene")]
+    #[arg(long, requires = "scene", allow_hyphen_values = true)]
     landmark: Vec<String>,
     /// Decimate each scene tissue to at most this many triangles (meshopt).
     #[arg(long, default_value_t = 400_000, requires = "scene")]

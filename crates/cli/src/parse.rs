@@ -1,6 +1,17 @@
 //! Small argument parsers shared by the subcommands.
+//!
+//! Every number accepts the Unicode minus sign (U+2212, "−") as well as the ASCII hyphen, so a
+//! value copied from a paper, a web page or a PDF reads as typed.
 
 use clem_geom::DVec3;
+
+/// The Unicode minus sign, read as `-`.
+const UNICODE_MINUS: char = '\u{2212}';
+
+/// `text` with every Unicode minus replaced by the ASCII `-`, trimmed.
+fn ascii_minus(text: &str) -> String {
+    text.trim().replace(UNICODE_MINUS, "-")
+}
 
 /// Parses `X,Y,Z` (mm) into a vector, refusing non-finite values.
 pub fn vec3(text: &str) -> Result<DVec3, String> {
@@ -28,10 +39,9 @@ pub fn pair(text: &str) -> Result<(usize, usize), String> {
     Ok((index(i)?, index(j)?))
 }
 
-/// Parses a finite number.
+/// Parses a finite number (`-300` or `−300`).
 pub fn finite(text: &str) -> Result<f64, String> {
-    let v: f64 = text
-        .trim()
+    let v: f64 = ascii_minus(text)
         .parse()
         .map_err(|_| format!("'{text}' is not a number"))?;
     if v.is_finite() {
@@ -39,6 +49,11 @@ pub fn finite(text: &str) -> Result<f64, String> {
     } else {
         Err(format!("'{text}' is not a finite number"))
     }
+}
+
+/// Parses a finite number as `f32` (for the GPU-side options such as an opacity).
+pub fn finite_f32(text: &str) -> Result<f32, String> {
+    finite(text).map(|v| v as f32)
 }
 
 /// Parses a positive finite number.
@@ -67,5 +82,17 @@ mod tests {
         assert!(positive("0").is_err());
         assert!(positive("-2").is_err());
         assert_eq!(positive("0.5").unwrap(), 0.5);
+    }
+
+    #[test]
+    fn the_unicode_minus_reads_as_a_minus() {
+        assert_eq!(finite("−300").unwrap(), -300.0);
+        assert_eq!(
+            vec3("−60,−130, 60").unwrap(),
+            DVec3::new(-60.0, -130.0, 60.0)
+        );
+        assert!(positive("−2").is_err());
+        assert_eq!(finite_f32("0.25").unwrap(), 0.25);
+        assert!(finite("3−4").is_err());
     }
 }

@@ -1,7 +1,7 @@
 //! `clem phantom`: the built-in synthetic CT of the right upper chest, written as NIfTI.
 
 use anyhow::{Context, Result};
-use clap::Args;
+use clap::{ArgGroup, Args};
 use clem_anatomy::phantom::LABEL_NAMES;
 use clem_anatomy::{BUILTIN_SURFACE, PhantomOptions, phantom_scene, thorax_phantom, write_scene};
 use clem_io::{write_nifti_f32, write_nifti_u8};
@@ -9,22 +9,23 @@ use std::path::PathBuf;
 
 /// Arguments of `clem phantom`.
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("output").args(["out", "scene"]).multiple(true).required(true)))]
 pub struct PhantomArgs {
     /// The CT (HU, FLOAT32) to write: `.nii` or `.nii.gz`.
-    #[arg(long, required_unless_present = "scene")]
+    #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Write the phantom's scene folder (the built-in default scene: every tissue from the
     /// ground-truth labels, and the landmarks) instead of, or as well as, the CT.
-    #[arg(long)]
+    #[arg(long, value_name = "DIR")]
     scene: Option<PathBuf>,
     /// Also write the ground-truth label map (UINT8): `.nii` or `.nii.gz`.
     #[arg(long)]
     labels: Option<PathBuf>,
     /// Voxel size (isotropic), mm: 0.4 to 5.
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 1.0, value_parser = crate::parse::finite, allow_hyphen_values = true)]
     voxel: f64,
     /// Standard deviation of the image noise, HU (0 for none).
-    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
+    #[arg(long, default_value_t = 10.0, value_parser = crate::parse::finite, allow_hyphen_values = true)]
     noise: f64,
     /// Blood without contrast (40 HU) instead of the venous phase (vein 160, artery 150 HU).
     #[arg(long)]

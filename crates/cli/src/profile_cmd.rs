@@ -3,12 +3,13 @@
 use crate::model_args::{ModelArgs, jump_note};
 use crate::parse;
 use anyhow::{Result, bail};
-use clap::Args;
+use clap::{ArgGroup, Args};
 use clem_model::{AnyProfile, Profile};
 use std::io::Write;
 
 /// Arguments of `clem profile`.
 #[derive(Debug, Args)]
+#[command(group(ArgGroup::new("model_source").args(["model", "params"]).required(true)))]
 pub struct ProfileArgs {
     #[command(flatten)]
     model: ModelArgs,

@@ -28,13 +28,13 @@ pub struct RenderArgs {
     #[arg(long, default_value = "mono")]
     stereo: String,
     /// Opacity of the skin, 0 to 1 (0.3 shows the vessels).
-    #[arg(long, value_parser = crate::parse::finite)]
+    #[arg(long, value_parser = crate::parse::finite, allow_hyphen_values = true)]
     skin_opacity: Option<f64>,
     /// A fingertip pressing the skin at the skin point nearest X,Y,Z (mm)...
-    #[arg(long, value_parser = crate::parse::vec3, requires = "depth")]
+    #[arg(long, value_parser = crate::parse::vec3, allow_hyphen_values = true, requires = "depth")]
     contact: Option<DVec3>,
     /// ...this deep along the skin's inward normal, mm (the C-LEM finger profile).
-    #[arg(long, value_parser = crate::parse::finite, requires = "contact")]
+    #[arg(long, value_parser = crate::parse::finite, allow_hyphen_values = true, requires = "contact")]
     depth: Option<f64>,
     /// Image size, WIDTHxHEIGHT pixels.
     #[arg(long, default_value = "1280x720")]
@@ -84,12 +84,20 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         bail!("--depth {d}: must be within 0 to 30 mm");
     }
     let (scene, _) = crate::sim_cmd::load_scene(args.scene.as_deref())?;
+    // The contact is found on the skin before the GPU starts, so a wrong point is one line.
+    let press = match (args.contact, args.depth) {
+        (Some(contact), Some(depth)) => Some(press_skin(&scene, contact, depth)?),
+        _ => None,
+    };
     let mut gpu = OffscreenRenderer::new()?;
-    let (skin_handle, contact_tip) = add_scene(&mut gpu, &scene, args)?;
-    if let (Some((handle, normals, positions, changed)), Some(tip)) = (skin_handle, contact_tip) {
-        gpu.update_positions(handle, &normals, &positions, changed)?;
+    let skin_handle = add_scene(&mut gpu, &scene, args)?;
+    let contact_tip = press.as_ref().map(|p| p.tip);
+    if let (Some(handle), Some(press)) = (skin_handle, press) {
+        if let Some(changed) = press.changed {
+            gpu.update_positions(handle, &press.normals, &press.positions, changed)?;
+        }
         let tip_mesh = gpu.add_stylus_tip(2.0, Material::opaque([0.85, 0.85, 0.9]))?;
-        gpu.set_transform(tip_mesh, glam::DMat4::from_translation(tip))?;
+        gpu.set_transform(tip_mesh, glam::DMat4::from_translation(press.tip))?;
     }
     let (lo, hi) = scene.bounds().context("the scene has no vertices")?;
     let camera = Camera::preset(view, lo, hi, f64::from(width) / f64::from(height));
@@ -128,23 +136,47 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     Ok(())
 }
 
-/// The skin's handle, its normals' incidence, its deformed positions and the changed range.
-type DentedSkin = (
-    MeshHandle,
-    VertexNormals,
-    Vec<DVec3>,
-    std::ops::Range<usize>,
-);
+/// The skin pressed by the fingertip: what to upload and where the tip is.
+struct Press {
+    /// The skin's normals' incidence.
+    normals: VertexNormals,
+    /// The deformed skin positions, mm.
+    positions: Vec<DVec3>,
+    /// The vertices that moved (none when the dent is too shallow to move one).
+    changed: Option<std::ops::Range<usize>>,
+    /// The fingertip's centre, mm.
+    tip: DVec3,
+}
 
-/// Adds every tissue; with `--contact`, deforms the skin (C-LEM, finger profile) and returns
-/// what to upload and where the fingertip is.
+/// The scene's skin deformed (C-LEM, finger profile) by a fingertip pressed `depth_mm` along
+/// the inward normal at the skin point nearest `contact`.
+fn press_skin(scene: &Scene, contact: DVec3, depth_mm: f64) -> Result<Press> {
+    let skin = scene.skin()?;
+    let caster = RayCaster::new(&skin.mesh)?;
+    let near = caster
+        .nearest_point(contact, 100.0)
+        .with_context(|| format!("--contact {contact}: no skin within 100 mm"))?;
+    let normal = skin.mesh.triangle_normal(near.triangle);
+    let pressed = near.point - normal * depth_mm;
+    let mechanics = SkinMechanics::shipped()?;
+    let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger)?;
+    deformer.apply(near.point, pressed);
+    Ok(Press {
+        normals: VertexNormals::new(&skin.mesh),
+        positions: deformer.positions().to_vec(),
+        changed: deformer.changed_range(),
+        tip: pressed + normal * 2.0,
+    })
+}
+
+/// Adds every tissue and returns the skin's handle (the first skin tissue, the one
+/// [`Scene::skin`] gives).
 fn add_scene(
     gpu: &mut OffscreenRenderer,
     scene: &Scene,
     args: &RenderArgs,
-) -> Result<(Option<DentedSkin>, Option<DVec3>)> {
-    let mut dented = None;
-    let mut tip = None;
+) -> Result<Option<MeshHandle>> {
+    let mut skin = None;
     for tissue in &scene.tissues {
         let mut material = Material::opaque(tissue.colour).with_opacity(tissue.opacity);
         if tissue.role == TissueRole::Skin
@@ -153,30 +185,9 @@ fn add_scene(
             material = material.with_opacity(o as f32);
         }
         let handle = gpu.add_mesh(&tissue.mesh, material)?;
-        if tissue.role == TissueRole::Skin
-            && dented.is_none()
-            && let (Some(contact), Some(depth)) = (args.contact, args.depth)
-        {
-            let caster = RayCaster::new(&tissue.mesh)?;
-            let near = caster
-                .nearest_point(contact, 100.0)
-                .with_context(|| format!("--contact {contact}: no skin within 100 mm"))?;
-            let normal = tissue.mesh.triangle_normal(near.triangle);
-            let pressed = near.point - normal * depth;
-            let mechanics = SkinMechanics::shipped()?;
-            let mut deformer =
-                clem_model::Deformer::new(tissue.mesh.positions(), mechanics.finger)?;
-            deformer.apply(near.point, pressed);
-            if let Some(changed) = deformer.changed_range() {
-                dented = Some((
-                    handle,
-                    VertexNormals::new(&tissue.mesh),
-                    deformer.positions().to_vec(),
-                    changed,
-                ));
-            }
-            tip = Some(pressed + normal * 2.0);
+        if tissue.role == TissueRole::Skin && skin.is_none() {
+            skin = Some(handle);
         }
     }
-    Ok((dented, tip))
+    Ok(skin)
 }

@@ -25,7 +25,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub stereo: Option<String>,
     /// The trainer's skin opacity to start with, 0..1 (1 when left out).
-    #[arg(long)]
+    #[arg(long, value_parser = crate::parse::finite_f32, allow_hyphen_values = true)]
     pub skin_opacity: Option<f32>,
     /// Run without a window: a virtual device driven by --script, or the --device given (a
     /// driver moves the tool) for --duration-s.
@@ -36,7 +36,9 @@ pub struct SimArgs {
         long,
         requires = "headless",
         conflicts_with = "script",
-        value_name = "S"
+        value_name = "S",
+        value_parser = crate::parse::finite,
+        allow_hyphen_values = true
     )]
     pub duration_s: Option<f64>,
     /// The procedure script (TOML, `[[step]]` tables) for --headless.
@@ -44,7 +46,13 @@ pub struct SimArgs {
     pub script: Option<PathBuf>,
     /// Allow a --headless run whose script plans more than this many seconds (3600 when left
     /// out).
-    #[arg(long, requires = "headless", value_name = "S")]
+    #[arg(
+        long,
+        requires = "headless",
+        value_name = "S",
+        value_parser = crate::parse::finite,
+        allow_hyphen_values = true
+    )]
     pub max_duration_s: Option<f64>,
     /// Write the session log (session.jsonl) and the result (result.json) here.
     #[arg(long)]

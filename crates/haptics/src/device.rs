@@ -83,10 +83,95 @@ impl Capabilities {
         }
     }
 
+    /// The Novint Falcon, from Novint's specification: force above 2 lb (8.9 N), a workspace
+    /// of 4 × 4 × 4 in (101.6 mm cube) centred on the device origin. Novint publishes neither a
+    /// continuous force nor a stiffness; 2 N/mm is chosen, about twice the Touch's, for a
+    /// stiffer parallel mechanism of similar size (measure it on a device before relying on it).
+    pub fn novint_falcon() -> Self {
+        Self {
+            name: "Novint Falcon (nominal)".to_string(),
+            max_force_n: 8.9,
+            max_continuous_force_n: None,
+            max_stiffness_n_per_mm: 2.0,
+            workspace_min_mm: DVec3::splat(-50.8),
+            workspace_max_mm: DVec3::splat(50.8),
+        }
+    }
+
+    /// The Haply Inverse3 as `HaplyConfig::default` describes it (crates/haptics/src/haply.rs):
+    /// deliberately conservative 3 N and 1 N/mm until measured on a device, a ±200 mm box.
+    pub fn haply_inverse3() -> Self {
+        Self {
+            name: "Haply Inverse3 (conservative)".to_string(),
+            max_force_n: 3.0,
+            max_continuous_force_n: None,
+            max_stiffness_n_per_mm: 1.0,
+            workspace_min_mm: DVec3::splat(-200.0),
+            workspace_max_mm: DVec3::splat(200.0),
+        }
+    }
+
+    /// No limits: any force and stiffness, an unbounded workspace (forces are rendered as the
+    /// tissue makes them; for studying the model, not for a real device).
+    pub fn ideal() -> Self {
+        Self {
+            name: "ideal (no limits)".to_string(),
+            max_force_n: f64::INFINITY,
+            max_continuous_force_n: None,
+            max_stiffness_n_per_mm: f64::INFINITY,
+            workspace_min_mm: DVec3::NEG_INFINITY,
+            workspace_max_mm: DVec3::INFINITY,
+        }
+    }
+
     /// True when `position_mm` lies inside the workspace box (faces included).
     pub fn contains(&self, position_mm: DVec3) -> bool {
         position_mm.cmpge(self.workspace_min_mm).all()
             && position_mm.cmple(self.workspace_max_mm).all()
+    }
+}
+
+/// A device whose limits the virtual device takes (`--device-model`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum DeviceModel {
+    /// [`Capabilities::geomagic_touch`].
+    #[default]
+    Touch,
+    /// [`Capabilities::novint_falcon`].
+    Falcon,
+    /// [`Capabilities::haply_inverse3`].
+    Inverse3,
+    /// [`Capabilities::ideal`].
+    Ideal,
+}
+
+impl DeviceModel {
+    /// Every model, in the order `--device-model` lists them.
+    pub const ALL: [Self; 4] = [Self::Touch, Self::Falcon, Self::Inverse3, Self::Ideal];
+
+    /// The name on the command line: `touch`, `falcon`, `inverse3`, `ideal`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Touch => "touch",
+            Self::Falcon => "falcon",
+            Self::Inverse3 => "inverse3",
+            Self::Ideal => "ideal",
+        }
+    }
+
+    /// The model called `name` (as [`Self::name`] gives it).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|m| m.name() == name)
+    }
+
+    /// Its limits.
+    pub fn capabilities(self) -> Capabilities {
+        match self {
+            Self::Touch => Capabilities::geomagic_touch(),
+            Self::Falcon => Capabilities::novint_falcon(),
+            Self::Inverse3 => Capabilities::haply_inverse3(),
+            Self::Ideal => Capabilities::ideal(),
+        }
     }
 }
 

@@ -36,22 +36,15 @@ pub struct HaplyConfig {
 impl Default for HaplyConfig {
     /// The service's default local address (`localhost:10001`), 50 ms stale timeout.
     ///
-    /// Capabilities are deliberately conservative (3 N, 1 N/mm) until measured on a device;
-    /// the workspace is a ±200 mm box around the device origin.
+    /// Capabilities: [`Capabilities::haply_inverse3`] (deliberately conservative 3 N, 1 N/mm
+    /// until measured on a device; a ±200 mm box around the device origin).
     fn default() -> Self {
         Self {
             http_base: "http://localhost:10001".to_string(),
             ws_url: "ws://localhost:10001/".to_string(),
             timeout: Duration::from_millis(50),
             connect_timeout: Duration::from_secs(5),
-            capabilities: Capabilities {
-                name: "Haply Inverse3".to_string(),
-                max_force_n: 3.0,
-                max_continuous_force_n: None,
-                max_stiffness_n_per_mm: 1.0,
-                workspace_min_mm: DVec3::splat(-200.0),
-                workspace_max_mm: DVec3::splat(200.0),
-            },
+            capabilities: Capabilities::haply_inverse3(),
         }
     }
 }

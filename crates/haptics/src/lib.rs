@@ -32,7 +32,8 @@ pub mod udp;
 pub mod virtual_device;
 
 pub use device::{
-    BUTTON_1, BUTTON_2, Capabilities, DeviceError, DeviceErrorKind, HapticDevice, ToolState,
+    BUTTON_1, BUTTON_2, Capabilities, DeviceError, DeviceErrorKind, DeviceModel, HapticDevice,
+    ToolState,
 };
 pub use field::{
     ContactPublisher, ForceField, LocalContact, NoForce, ReferenceField, SurfaceField,

@@ -5,6 +5,7 @@
 
 use crate::record::{Record, TickRecord};
 use crate::session::{Session, Snapshot};
+use crate::trace::TickFacts;
 use clem_geom::DVec3;
 use clem_haptics::{ForceField, SlotReader, SlotWriter, ToolState, slot};
 use crossbeam_channel::Sender;
@@ -20,6 +21,8 @@ pub struct SessionField {
     abort: Arc<AtomicBool>,
     /// Raised by the recorder when a write to the log failed ([`SessionField::watch_recorder`]).
     recorder_failed: Option<Arc<AtomicBool>>,
+    /// Every tick's facts for the force trace ([`SessionField::trace_to`]).
+    trace: Option<Sender<TickFacts>>,
 }
 
 impl std::fmt::Debug for SessionField {
@@ -73,6 +76,7 @@ pub fn session_field(
             dropped: Arc::clone(&dropped),
             abort: Arc::clone(&abort),
             recorder_failed: None,
+            trace: None,
         },
         SessionView {
             snapshot: reader,
@@ -88,6 +92,12 @@ impl SessionField {
     /// the recorder taking this field's records.
     pub fn watch_recorder(&mut self, failed: Arc<AtomicBool>) {
         self.recorder_failed = Some(failed);
+    }
+
+    /// Sends every tick's [`TickFacts`] to `facts` (a [`crate::trace::trace_channel`]; a tick
+    /// that does not fit is left out, and the [`crate::trace::Tracer`] counts it).
+    pub fn trace_to(&mut self, facts: Sender<TickFacts>) {
+        self.trace = Some(facts);
     }
 
     fn send(&self, record: Record) {
@@ -115,6 +125,9 @@ impl ForceField for SessionField {
             tool: *tool,
             force_n: out.force_n,
         }));
+        if let Some(tx) = &self.trace {
+            let _ = tx.try_send(TickFacts::new(tool, &snapshot, out.event));
+        }
         if let Some(event) = out.event {
             self.send(Record::Event {
                 t_s: snapshot.time_s,

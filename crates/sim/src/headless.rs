@@ -1,6 +1,6 @@
 //! Headless runs: a script drives a virtual device through the real 1 kHz servo thread while
 //! this thread plays the frame loop (deforming the skin at 60 Hz); and replays of recorded
-//! sessions.
+//! sessions. A run can write the force trace (`HeadlessOptions::trace`, [`crate::trace`]).
 
 use crate::SimError;
 use crate::field::session_field;
@@ -9,6 +9,7 @@ use crate::record::{Header, LOG_VERSION, Log, Record, Recorder};
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
 use crate::skin_view::SkinView;
+use crate::trace::{TraceFile, trace_channel};
 use clem_anatomy::Scene;
 use clem_geom::DVec3;
 use clem_haptics::{
@@ -30,6 +31,8 @@ const SERVO_RECORDS: usize = 1 << 12;
 pub struct HeadlessOptions {
     /// Write the session log here (JSON Lines).
     pub log: Option<PathBuf>,
+    /// Write the force trace here (CSV, one row per servo tick: [`crate::trace`]).
+    pub trace: Option<PathBuf>,
     /// What names the scene in the log (`"builtin"` or its folder).
     pub scene_label: String,
     /// The servo.
@@ -48,6 +51,7 @@ impl Default for HeadlessOptions {
     fn default() -> Self {
         Self {
             log: None,
+            trace: None,
             scene_label: "builtin".to_owned(),
             servo: ServoConfig::default(),
             device: VirtualDeviceConfig::default(),
@@ -75,8 +79,21 @@ pub struct RunResult {
     pub dropped_records: u64,
     /// The log written, if any.
     pub log: Option<PathBuf>,
+    /// The trace written, if any.
+    pub trace: Option<TraceSummary>,
     /// Whether the servo thread got the OS's real-time scheduling policy.
     pub realtime_priority: bool,
+}
+
+/// The force trace a run wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TraceSummary {
+    /// The CSV file.
+    pub path: PathBuf,
+    /// Rows written: one per servo tick the frame loop received.
+    pub rows: u64,
+    /// Ticks whose session facts did not reach the trace (their row repeats the tick before's).
+    pub missing_facts: u64,
 }
 
 /// The configuration text a log's header carries (a replay must use the same).
@@ -159,6 +176,15 @@ fn run_device<D: HapticDevice + 'static>(
     if let Some(r) = &recorder {
         field.watch_recorder(r.failure_flag());
     }
+    let mut trace = match &options.trace {
+        Some(path) => {
+            let file = TraceFile::create(path)?;
+            let (facts, tracer) = trace_channel();
+            field.trace_to(facts);
+            Some((file, tracer))
+        }
+        None => None,
+    };
     let servo_config = ServoConfig {
         record_capacity: SERVO_RECORDS,
         record_every_ticks: 1,
@@ -172,9 +198,14 @@ fn run_device<D: HapticDevice + 'static>(
     let mut frames = 0u64;
     let mut deform_us = Vec::new();
     let mut finished_at = None;
+    let mut trace_failed = None;
     while handle.is_running() {
         for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
             safety.observe(&state);
+            trace_failed = trace_failed.or(trace_tick(&mut trace, &state).err());
+        }
+        if trace_failed.is_some() {
+            break;
         }
         if recorder.as_ref().is_some_and(Recorder::failed) {
             wait_for_zero_force(&mut handle, options.servo.safety.ramp_down_s);
@@ -199,6 +230,7 @@ fn run_device<D: HapticDevice + 'static>(
     let report = handle.stop()?;
     for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
         safety.observe(&state);
+        trace_failed = trace_failed.or(trace_tick(&mut trace, &state).err());
     }
     // Dropping the field drops its record sender, so the recorder finishes.
     drop(report.field);
@@ -215,6 +247,20 @@ fn run_device<D: HapticDevice + 'static>(
         }
         None => None,
     };
+    if let Some(e) = trace_failed {
+        return Err(e);
+    }
+    let trace = match trace {
+        Some((file, tracer)) => {
+            let (path, rows) = file.finish()?;
+            Some(TraceSummary {
+                path,
+                rows,
+                missing_facts: tracer.missing_facts(),
+            })
+        }
+        None => None,
+    };
     deform_us.sort_by(f64::total_cmp);
     Ok(RunResult {
         metrics,
@@ -224,8 +270,25 @@ fn run_device<D: HapticDevice + 'static>(
         deform_p50_us: deform_us.get(deform_us.len() / 2).copied().unwrap_or(0.0),
         dropped_records: view.dropped_records(),
         log,
+        trace,
         realtime_priority,
     })
+}
+
+/// Writes the trace row of one servo tick, when a trace is written (after a failed write,
+/// nothing more is written).
+fn trace_tick(
+    trace: &mut Option<(TraceFile, crate::trace::Tracer)>,
+    state: &clem_haptics::ServoState,
+) -> Result<(), SimError> {
+    let Some((file, tracer)) = trace else {
+        return Ok(());
+    };
+    let written = file.write(&tracer.row(state));
+    if written.is_err() {
+        *trace = None;
+    }
+    written
 }
 
 /// Waits until the servo commands zero force with its watchdog stopped (the field reports

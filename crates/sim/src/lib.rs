@@ -13,6 +13,7 @@
 //! - [`Script`]: procedure scripts (TOML), planned into a hand trajectory for a virtual
 //!   device; [`run_headless`] runs one through the real 1 kHz servo thread.
 //! - [`SkinView`]: the Deformer applied to the skin with the contact the servo renders.
+//! - [`trace`]: the per-tick force trace (CSV), the tissue's force beside the device's.
 
 mod error;
 pub mod field;
@@ -26,13 +27,17 @@ pub mod script;
 pub mod session;
 pub mod skin_view;
 pub mod tissue;
+pub mod trace;
 
 pub use error::SimError;
 pub use field::{SessionField, SessionView, session_field};
-pub use headless::{HeadlessOptions, RunResult, config_text, replay, run_driven, run_headless};
+pub use headless::{
+    HeadlessOptions, RunResult, TraceSummary, config_text, replay, run_driven, run_headless,
+};
 pub use metrics::{Metrics, Outcome};
 pub use record::{Header, Log, Recorder, read_log};
 pub use script::{Script, Trajectory};
 pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMode};
 pub use skin_view::SkinView;
 pub use tissue::{NeedleModel, NeedleTissue};
+pub use trace::{TRACE_HEADER, TraceEvent, TraceRow, Tracer, read_trace, trace_channel};

@@ -1,7 +1,9 @@
 //! The needle as felt through the servo (issue 11, item 4): on the path to the vein at 5 mm/s
 //! the rendered axial force drops only at a puncture, and a needle held still in muscle with a
 //! real device's position noise renders a quiet force. Run through the servo core on a
-//! simulated 1 kHz clock with the virtual Touch-like handle held by the simulated hand.
+//! simulated 1 kHz clock with the virtual Touch-like handle held by the simulated hand, and
+//! read from the force trace the frame loop makes of it (`clem_sim::trace`: depth, the
+//! rendered force, the tissue at the tip and the `puncture:` events, per tick).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::scene::landmark;
@@ -11,9 +13,8 @@ use clem_haptics::{
     Capabilities, DeviceError, HandModel, HapticDevice, ServoConfig, ServoCore, TargetSource,
     ToolState, VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget,
 };
-use clem_sim::needle::{NeedleEvent, orientation_for};
-use clem_sim::record::Record;
-use clem_sim::{Session, SessionConfig, field::session_field};
+use clem_sim::needle::orientation_for;
+use clem_sim::{Session, SessionConfig, ToolMode, TraceRow, field::session_field, trace_channel};
 use std::sync::OnceLock;
 
 const DT_S: f64 = 1e-3;
@@ -62,32 +63,24 @@ impl HapticDevice for Noisy {
     }
 }
 
-/// One tick as felt: depth of the tool along the axis past the entry, mm; the tissue's and
-/// the rendered resisting force along the axis, N; the tip tissue.
-struct Felt {
-    depth_mm: f64,
-    tissue_n: f64,
-    rendered_n: f64,
-    tip: Option<TissueRole>,
-}
-
 /// Runs the hand along entry → aim, from 10 mm outside at `speed_mm_s` until `depth_mm`, then
-/// holds for `hold_s`; returns each tick and the depths of the punctures (skin and membranes).
+/// holds for `hold_s`; returns the trace's row of every tick.
 fn run(
     hand: HandModel,
     speed_mm_s: f64,
     depth_mm: f64,
     hold_s: f64,
     noise_mm: f64,
-) -> (Vec<Felt>, Vec<f64>) {
+) -> Vec<TraceRow> {
     let scene = scene();
     let entry = scene.landmark(landmark::INSERTION_SITE).unwrap();
     let aim = scene.landmark(landmark::VEIN_TARGET).unwrap();
     let axis = (aim - entry).normalize();
     let q = orientation_for(axis);
-    let (tx, rx) = crossbeam_channel::unbounded();
     let session = Session::new(scene, SessionConfig::shipped().unwrap()).unwrap();
-    let (mut field, mut view) = session_field(session, Some(tx));
+    let (mut field, mut view) = session_field(session, None);
+    let (facts, mut tracer) = trace_channel();
+    field.trace_to(facts);
     let start = entry - axis * 10.0;
     let travel_s = (depth_mm + 10.0) / speed_mm_s;
     let inner = VirtualDevice::new(
@@ -110,32 +103,17 @@ fn run(
     };
     let mut core = ServoCore::new(&ServoConfig::default(), &device.capabilities());
     let ticks = ((travel_s + hold_s) / DT_S) as u64;
-    let mut felt = Vec::new();
-    let mut punctures = Vec::new();
+    let mut rows = Vec::new();
     for k in 0..ticks {
         let s = core.tick(&mut device, &mut field, k as f64 * DT_S, false);
-        let depth_mm = (s.tool.position_mm - entry).dot(axis);
-        for r in rx.try_iter() {
-            if let Record::Event {
-                event: NeedleEvent::SkinPuncture { .. } | NeedleEvent::Entered { .. },
-                ..
-            } = r
-            {
-                punctures.push(depth_mm);
-            }
-        }
-        let snapshot = view.latest();
-        felt.push(Felt {
-            depth_mm,
-            tissue_n: -s.field_force_n.dot(axis),
-            rendered_n: -s.force_n.dot(axis),
-            tip: snapshot.tip_tissue,
-        });
-        if snapshot.metrics.finished() {
+        rows.push(tracer.row(&s));
+        if view.latest().metrics.finished() {
             break;
         }
     }
-    (felt, punctures)
+    assert_eq!(tracer.missing_facts(), 0);
+    assert!(rows.iter().all(|r| r.tool == Some(ToolMode::Needle)));
+    rows
 }
 
 /// A hand that holds the stylus on its path (a position-controlled insertion, as a
@@ -150,37 +128,44 @@ fn rig() -> HandModel {
 
 #[test]
 fn on_the_vein_path_the_force_drops_only_at_a_puncture() {
-    let (felt, punctures) = run(rig(), 5.0, 60.0, 0.0, 0.0);
+    let trace = run(rig(), 5.0, 60.0, 0.0, 0.0);
+    // The depths of the trace's `puncture:` events (the skin and each membrane).
+    let punctures: Vec<f64> = trace
+        .iter()
+        .filter(|r| r.is_puncture())
+        .map(|r| r.depth_mm)
+        .collect();
     assert!(
-        punctures.len() >= 2,
-        "skin and the vein wall at least: {punctures:?}"
+        punctures.len() >= 3,
+        "the skin, the fascia and the vein wall at least: {punctures:?}"
     );
     let mut drops = 0;
-    for (i, f) in felt.iter().enumerate() {
-        // The largest force over the last 1 mm of travel before this tick.
-        let peak = felt[..i]
+    for (i, f) in trace.iter().enumerate() {
+        // The largest rendered force over the last 1 mm of travel before this tick.
+        let peak = trace[..i]
             .iter()
             .rev()
             .take_while(|g| f.depth_mm - g.depth_mm <= 1.0)
-            .map(|g| g.rendered_n)
+            .map(|g| g.rendered_force_n)
             .fold(f64::NEG_INFINITY, f64::max);
-        if peak - f.rendered_n > 0.2 {
+        if peak - f.rendered_force_n > 0.2 {
             drops += 1;
-            // The drop spans the last 1 mm of travel: a puncture within 1 mm of that stretch.
+            // The drop happened within the last 1 mm of travel: a puncture lies within 1 mm
+            // of that stretch.
             assert!(
                 punctures
                     .iter()
                     .any(|p| *p >= f.depth_mm - 2.0 && *p <= f.depth_mm + 1.0),
                 "a drop of {:.2} N at {:.2} mm with no puncture within 1 mm (punctures at {punctures:?})",
-                peak - f.rendered_n,
+                peak - f.rendered_force_n,
                 f.depth_mm
             );
         }
     }
     assert!(drops > 0, "the pops are felt");
     // The tissue's own force has no single-tick flips either.
-    for w in felt.windows(3) {
-        let dip = w[0].tissue_n.min(w[2].tissue_n) - w[1].tissue_n;
+    for w in trace.windows(3) {
+        let dip = w[0].force_n.min(w[2].force_n) - w[1].force_n;
         assert!(
             dip < 0.2,
             "a one-tick dip of {dip:.2} N at {:.2} mm",
@@ -194,24 +179,24 @@ fn a_needle_held_in_muscle_renders_a_quiet_force() {
     // Insert to 28 mm on the vein path (through skin, fat and the fascia into the pectoralis)
     // by the simulated hand and hold for 1.5 s with the Touch's position noise; judge the last
     // second.
-    let (felt, _) = run(
+    let trace = run(
         HandModel::default(),
         5.0,
         28.0,
         1.5,
         TOUCH_RESOLUTION_MM / 2.0,
     );
-    let held = &felt[felt.len() - 1000..];
+    let held = &trace[trace.len() - 1000..];
     assert!(
-        held.iter().all(|f| f.tip == Some(TissueRole::Muscle)),
+        held.iter().all(|f| f.tissue == Some(TissueRole::Muscle)),
         "the tip is in muscle: {:?}",
-        held.last().map(|f| f.tip)
+        held.last().map(|f| f.tissue)
     );
     let n = held.len() as f64;
-    let mean = held.iter().map(|f| f.rendered_n).sum::<f64>() / n;
+    let mean = held.iter().map(|f| f.rendered_force_n).sum::<f64>() / n;
     let sd = (held
         .iter()
-        .map(|f| (f.rendered_n - mean).powi(2))
+        .map(|f| (f.rendered_force_n - mean).powi(2))
         .sum::<f64>()
         / n)
         .sqrt();

@@ -219,9 +219,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         render,
     };
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        outln!("{}", serde_json::to_string(&report)?)?;
     } else {
-        print_report(&report);
+        print_report(&report)?;
     }
     Ok(())
 }
@@ -676,16 +676,21 @@ fn bench_servo() -> Result<Vec<ServoFigures>> {
     Ok(out)
 }
 
-fn print_report(r: &Report) {
-    println!(
+fn print_report(r: &Report) -> Result<()> {
+    outln!(
         "Deformer (eq. 17, R = 15 mm, planar mesh at {SPACING_MM} mm): indexed update vs brute force"
-    );
-    println!(
+    )?;
+    outln!(
         "{:>10} {:>9} {:>12} {:>14} {:>14} {:>9}",
-        "vertices", "in range", "index (ms)", "indexed (µs)", "brute (µs)", "speedup"
-    );
+        "vertices",
+        "in range",
+        "index (ms)",
+        "indexed (µs)",
+        "brute (µs)",
+        "speedup"
+    )?;
     for d in &r.deformer {
-        println!(
+        outln!(
             "{:>10} {:>9} {:>12.1} {:>14.1} {:>14.1} {:>8.0}×",
             d.vertices,
             d.in_range,
@@ -693,11 +698,11 @@ fn print_report(r: &Report) {
             d.indexed_update_us,
             d.brute_force_us,
             d.speedup
-        );
+        )?;
     }
-    println!();
-    println!("Discrete LEM on a grid (sparse Cholesky, factor reused) vs refactoring per contact");
-    println!(
+    outln!()?;
+    outln!("Discrete LEM on a grid (sparse Cholesky, factor reused) vs refactoring per contact")?;
+    outln!(
         "{:>9} {:>10} {:>11} {:>13} {:>13} {:>15} {:>12} {:>15} {:>9}",
         "elements",
         "nonzeros",
@@ -708,9 +713,9 @@ fn print_report(r: &Report) {
         "cached ms",
         "refactor+solve",
         "speedup"
-    );
+    )?;
     for l in &r.lem {
-        println!(
+        outln!(
             "{:>9} {:>10} {:>11.2} {:>13.2} {:>13.3} {:>15.3} {:>12.4} {:>15.2} {:>8.1}×",
             l.elements,
             l.factor_nonzeros,
@@ -721,82 +726,82 @@ fn print_report(r: &Report) {
             l.cached_contact_ms,
             l.refactor_and_solve_ms,
             l.speedup_vs_refactor
-        );
+        )?;
     }
     let f = &r.fit;
-    println!();
-    println!(
+    outln!()?;
+    outln!(
         "Fitting (Levenberg–Marquardt, several starts) to a noisy C-LEM profile of {} samples, r in 0..15 mm",
         f.samples_used
-    );
-    println!(
+    )?;
+    outln!(
         "  C-LEM (α, C1, C2)      {:>10.2} ms",
         f.clem_1000_samples_ms
-    );
-    println!(
+    )?;
+    outln!(
         "  continuum (λ, a)       {:>10.2} ms",
         f.continuum_1000_samples_ms
-    );
+    )?;
     match (&f.torso, &f.torso_skipped) {
         (Some(torso), None) => {
             let c = f.torso_contact_mm.unwrap_or_default();
-            println!(
+            outln!(
                 "Scan pair to profile (radial, 0.5 mm, R = 15 mm) on {torso} ({} vertices), pressed {TORSO_PRESS_MM} mm at ({:.1}, {:.1}, {:.1})",
                 f.torso_vertices.unwrap_or_default(),
                 c[0],
                 c[1],
                 c[2]
-            );
+            )?;
             let row = |label: &str, t: Option<f64>, used: Option<usize>| {
-                println!(
+                outln!(
                     "  {label:<22} {:>10.2} ms   ({} measurements used)",
                     t.unwrap_or(f64::NAN),
                     used.unwrap_or_default()
-                );
+                )
             };
             row(
                 "pressed mesh",
                 f.scan_profile_torso_mesh_ms,
                 f.scan_mesh_measurements,
-            );
+            )?;
             row(
                 "pressed cloud (1 in 2)",
                 f.scan_profile_torso_cloud_ms,
                 f.scan_cloud_measurements,
-            );
+            )?;
         }
-        (_, reason) => println!(
+        (_, reason) => outln!(
             "Scan pair to profile on the Torso: skipped: {}",
             reason.as_deref().unwrap_or("no Torso mesh")
-        ),
+        )?,
     }
     let m = &r.mesh;
     match (m.marching_cubes_ms, &m.skipped) {
         (Some(t), None) => {
-            println!();
-            println!(
+            outln!()?;
+            outln!(
                 "Marching cubes, POPI thorax 512×512×141 at −300 HU ({} triangles; read {:.0} ms)",
                 m.triangles.unwrap_or_default(),
                 m.read_ms.unwrap_or(f64::NAN)
-            );
-            println!(
+            )?;
+            outln!(
                 "  {} threads {t:>8.1} ms ({:.0} Mvoxel/s), 1 thread {:>8.1} ms",
                 m.threads,
                 m.megavoxels_per_s.unwrap_or(f64::NAN),
                 m.marching_cubes_one_thread_ms.unwrap_or(f64::NAN)
-            );
+            )?;
         }
-        (_, reason) => println!(
+        (_, reason) => outln!(
             "Marching cubes on POPI: skipped: {}",
             reason.as_deref().unwrap_or("unknown")
-        ),
+        )?,
     }
-    println!();
-    println!(
+    outln!()?;
+    outln!(
         "Servo at 1 kHz running the infraclavicular procedure on the built-in phantom (real-time priority: {})",
         r.servo.first().is_some_and(|s| s.realtime_priority)
-    );
-    println!(
+    )?;
+    outln!(
         "{:<38} {:>9} {:>11} {:>11} {:>11} {:>9} {:>12} {:>12}",
         "beside it",
         "rate Hz",
@@ -806,9 +811,9 @@ fn print_report(r: &Report) {
         "overruns",
         "tick p50 µs",
         "tick p99 µs"
-    );
+    )?;
     for s in &r.servo {
-        println!(
+        outln!(
             "{:<38} {:>9.1} {:>11.1} {:>11.1} {:>11.0} {:>9} {:>12.1} {:>12.1}",
             s.load,
             s.rate_hz,
@@ -818,15 +823,15 @@ fn print_report(r: &Report) {
             s.overruns,
             s.compute_p50_us,
             s.compute_p99_us
-        );
+        )?;
     }
-    println!();
-    println!(
+    outln!()?;
+    outln!(
         "Rendering at 1280×720 offscreen (4× MSAA, opaque skin), and a moving contact's CPU work per frame"
-    );
+    )?;
     for f in &r.render {
         match (f.frame_ms, &f.skipped) {
-            (Some(ms), None) => println!(
+            (Some(ms), None) => outln!(
                 "  {:<22} {:>9} triangles  frame {ms:>8.1} ms ({:.1} fps)  deform + upload {:>8.1} µs  trainer CPU per frame {:>8.1} µs  on {}",
                 f.scene,
                 f.triangles,
@@ -834,12 +839,13 @@ fn print_report(r: &Report) {
                 f.deform_upload_us.unwrap_or(f64::NAN),
                 f.cpu_frame_us.unwrap_or(f64::NAN),
                 f.adapter
-            ),
-            (_, reason) => println!(
+            )?,
+            (_, reason) => outln!(
                 "  {}: skipped: {}",
                 f.scene,
                 reason.as_deref().unwrap_or("unknown")
-            ),
+            )?,
         }
     }
+    Ok(())
 }

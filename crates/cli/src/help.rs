@@ -47,7 +47,7 @@ Examples:
   # The bones of a DICOM series (a folder), smoothed
   clem mesh --ct ../shared/data/ct/popi-thorax-00 --iso 200 --smooth 10 --out bone.ply
   # A scene folder for the trainer from a contrast CT, with its insertion site on the skin
-  clem mesh --ct ../shared/data/ct/chest-contrast-crop/ct.nii.gz --scene crop --landmark insertion_site=40,-118,780";
+  clem mesh --ct ../shared/data/ct/chest-contrast-crop/ct.nii.gz --scene crop --landmark insertion_site=40,-150,785.6";
 
 /// `clem bench --help`.
 pub const BENCH: &str = "\
@@ -71,7 +71,7 @@ Examples:
   # A scripted insertion without a window, its log and result kept in run/
   clem sim --headless --script examples/infraclavicular.toml --out run
   # The recorded session recomputed from its log
-  clem sim --replay run/session.jsonl";
+  clem sim --replay run";
 
 /// `clem render --help`.
 pub const RENDER: &str = "\

@@ -118,7 +118,12 @@ fn run_mesh(args: &LemArgs, mesh_path: &Path, material: LemMaterial) -> Result<(
         bail!("--mesh needs --out OUT for the deformed mesh");
     };
     let format = MeshFormat::from_path(out)?;
-    let mesh = read_mesh(mesh_path)?;
+    let mesh = read_mesh(&crate::paths::input_file(
+        mesh_path,
+        "--mesh",
+        "mesh file",
+        None,
+    )?)?;
     if vertex >= mesh.vertex_count() {
         bail!(
             "--press-vertex {vertex}: {} has only {} vertices",
@@ -177,7 +182,7 @@ fn report(args: &LemArgs, solver: &LemSolver, s: &LemSolution) -> Result<()> {
     let volume = s.volume_change_mm3(solver.topology());
     let elements = solver.topology().len();
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "force_n": force,
@@ -188,15 +193,15 @@ fn report(args: &LemArgs, solver: &LemSolver, s: &LemSolution) -> Result<()> {
                 "depth_mm": args.depth,
                 "stiffness_n_per_mm": if args.depth != 0.0 { force / args.depth } else { f64::NAN },
             })
-        );
+        )?;
     } else {
-        println!("elements:       {elements}");
-        println!("depth:          {} mm", args.depth);
-        println!("force:          {force:.6} N (positive pressing in)");
-        println!("ΔP:             {:.6e} N/mm²", s.delta_p);
-        println!("volume change:  {volume:.6e} mm³");
+        outln!("elements:       {elements}")?;
+        outln!("depth:          {} mm", args.depth)?;
+        outln!("force:          {force:.6} N (positive pressing in)")?;
+        outln!("ΔP:             {:.6e} N/mm²", s.delta_p)?;
+        outln!("volume change:  {volume:.6e} mm³")?;
         if let Some(out) = &args.out {
-            println!("wrote           {}", out.display());
+            outln!("wrote           {}", out.display())?;
         }
     }
     Ok(())

@@ -1,6 +1,18 @@
 //! `clem`: the command-line face of the clem toolkit. Thin: it parses arguments with clap and
 //! calls the library crates. Errors are one line on stderr and a non-zero exit.
 
+/// `println!` for what a command prints on stdout: a stdout closed early (`clem … | head`) is
+/// an `io::Error` of kind `BrokenPipe`, returned with `?`, on which clem ends quietly
+/// ([`stdout_closed`]) instead of panicking.
+macro_rules! outln {
+    () => {
+        $crate::write_stdout(format_args!(""))
+    };
+    ($($arg:tt)*) => {
+        $crate::write_stdout(format_args!($($arg)*))
+    };
+}
+
 mod bench;
 mod deform_cmd;
 mod fit_cmd;
@@ -9,12 +21,13 @@ mod lem_cmd;
 mod mesh_cmd;
 mod model_args;
 mod parse;
+mod paths;
 mod phantom_cmd;
 mod plot;
 mod profile_cmd;
 mod render_cmd;
+mod sanity;
 mod sim_cmd;
-mod trace_plot;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -93,11 +106,32 @@ fn main() -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
+        Err(e) if stdout_closed(&e) => ExitCode::from(STDOUT_CLOSED),
         Err(e) => {
             eprintln!("clem: error: {}", one_line(&render(&e)));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The exit status when stdout closed early: 128 + SIGPIPE (13), what a shell reports for a
+/// program a closed pipe ended.
+const STDOUT_CLOSED: u8 = 141;
+
+/// Writes one line to stdout (see `outln!`).
+fn write_stdout(args: std::fmt::Arguments) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    out.write_fmt(args)?;
+    out.write_all(b"\n")
+}
+
+/// Whether `e` is stdout closing under clem (a reader such as `head` that has had enough).
+fn stdout_closed(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>()
+            .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 /// Help and version go to stdout as clap renders them; usage errors become one line.
@@ -109,12 +143,12 @@ fn clap_error(e: clap::Error) -> ExitCode {
         | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
             let text = e.render().to_string();
             // An `after_help` ends without a line break.
-            if text.ends_with('\n') {
-                print!("{text}");
-            } else {
-                println!("{text}");
+            match write_stdout(format_args!("{}", text.trim_end_matches('\n'))) {
+                Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => {
+                    ExitCode::from(STDOUT_CLOSED)
+                }
+                _ => ExitCode::SUCCESS,
             }
-            ExitCode::SUCCESS
         }
         _ => {
             let text = e.render().to_string();

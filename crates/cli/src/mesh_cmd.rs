@@ -1,6 +1,7 @@
 //! `clem mesh`: an isosurface of a CT (DICOM series folder or NIfTI file) as a mesh file, or
 //! with `--scene DIR` a whole scene (skin, bone, lung and label-mask tissues).
 
+use crate::sanity;
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Args};
 use clem_anatomy::{
@@ -65,20 +66,42 @@ pub struct LoadedCt {
     pub warnings: Vec<String>,
 }
 
-/// Reads a DICOM series folder or a NIfTI file.
+/// Reads a DICOM series folder or a NIfTI file (`.nii`, `.nii.gz`); any other file is refused
+/// naming what is read (a single `.dcm` file: its folder is the series).
 pub fn load_ct(path: &Path, series: Option<&str>) -> Result<LoadedCt> {
     if path.is_dir() {
         let ct = read_dicom_series(path, series)?;
-        Ok(LoadedCt {
+        return Ok(LoadedCt {
             volume: ct.volume,
             warnings: ct.warnings,
-        })
-    } else {
-        Ok(LoadedCt {
+        });
+    }
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().to_lowercase())
+        .unwrap_or_default();
+    if name.ends_with(".nii") || name.ends_with(".nii.gz") {
+        return Ok(LoadedCt {
             volume: read_nifti(path)?,
             warnings: Vec::new(),
-        })
+        });
     }
+    if name.ends_with(".dcm") {
+        let folder = path
+            .parent()
+            .filter(|p| !p.as_os_str().is_empty())
+            .unwrap_or(Path::new("."));
+        anyhow::bail!(
+            "--ct {}: is one DICOM file; clem reads a DICOM series from its folder: give --ct {}",
+            path.display(),
+            folder.display()
+        );
+    }
+    anyhow::bail!(
+        "--ct {}: not a format clem reads; give a NIfTI file (.nii, .nii.gz) or a folder of \
+         DICOM files (one series)",
+        path.display()
+    )
 }
 
 /// Runs `clem mesh`.
@@ -134,6 +157,14 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     spinner.set_message(format!("reading {}", args.ct.display()));
     let t = Instant::now();
     let ct = load_ct(&args.ct, args.series.as_deref())?;
+    let values = sanity::CtValues::of(&ct.volume);
+    if !values.looks_like_hu() {
+        spinner.finish_and_clear();
+        anyhow::bail!(
+            "{} (a scene's skin, bone and lung are found by their HU)",
+            values.not_hu(&format!("--ct {}", args.ct.display()))
+        );
+    }
     let mut labels = Vec::new();
     for text in &args.labels {
         let (file, role) = label_arg(text)?;
@@ -161,6 +192,8 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     })
     .with_context(|| format!("cannot build a scene from {}", args.ct.display()))?;
     let build_s = t.elapsed().as_secs_f64();
+    spinner.set_message("checking the landmarks given".to_owned());
+    check_landmarks(&scene, &args.landmark)?;
     spinner.set_message(format!("writing {}", dir.display()));
     write_scene(&scene, dir)?;
     spinner.finish_and_clear();
@@ -199,7 +232,7 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
             .iter()
             .map(|(n, p)| (n.clone(), serde_json::json!(p.to_array())))
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "scene": dir.display().to_string(),
@@ -212,27 +245,71 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
                 "read_s": read_s,
                 "build_s": build_s,
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "scene {} from {} in {build_s:.1} s:",
             dir.display(),
             args.ct.display()
-        );
+        )?;
         for t in &scene.tissues {
-            println!(
+            outln!(
                 "  {:<28} {:<7} {:>8} triangles, {:>3} pieces",
                 t.name,
                 t.role.name(),
                 t.mesh.triangle_count(),
                 t.mesh.component_count()
-            );
+            )?;
         }
         for (n, p) in &scene.landmarks {
-            println!("  landmark {n} = ({:.1}, {:.1}, {:.1}) mm", p.x, p.y, p.z);
+            outln!("  landmark {n} = ({:.1}, {:.1}, {:.1}) mm", p.x, p.y, p.z)?;
         }
         for n in notes {
-            println!("  note: {n}");
+            outln!("  note: {n}")?;
+        }
+    }
+    Ok(())
+}
+
+/// The landmarks that lie on the skin (the rest lie inside the body).
+const SKIN_LANDMARKS: [&str; 3] = [
+    clem_anatomy::scene::landmark::INSERTION_SITE,
+    clem_anatomy::scene::landmark::STERNAL_NOTCH,
+    clem_anatomy::scene::landmark::CLAVICLE_POINT,
+];
+
+/// Refuses a `--landmark` on the skin farther than [`sanity::MAX_OFF_SURFACE_MM`] from the
+/// scene's skin, and any other outside the scene's bounds.
+fn check_landmarks(scene: &clem_anatomy::Scene, given: &[String]) -> Result<()> {
+    if given.is_empty() {
+        return Ok(());
+    }
+    let skin = scene.skin()?;
+    let caster = clem_geom::RayCaster::new(&skin.mesh)?;
+    let bounds = scene.bounds();
+    for text in given {
+        let name = text
+            .split_once('=')
+            .map_or(text.as_str(), |(n, _)| n.trim());
+        let Some(p) = scene.landmark(name) else {
+            continue;
+        };
+        let what = format!("--landmark {text}");
+        if SKIN_LANDMARKS.contains(&name) {
+            sanity::on_surface(&caster, p, &what, "the scene's skin")?;
+        } else if let Some((lo, hi)) = bounds
+            && (p.cmplt(lo).any() || p.cmpgt(hi).any())
+        {
+            anyhow::bail!(
+                "{what} lies outside the scene ({:.0}..{:.0}, {:.0}..{:.0}, {:.0}..{:.0} mm): is \
+                 it in another frame?",
+                lo.x,
+                hi.x,
+                lo.y,
+                hi.y,
+                lo.z,
+                hi.z
+            );
         }
     }
     Ok(())
@@ -242,12 +319,37 @@ fn run_surface(args: &MeshArgs, out: &Path) -> Result<()> {
     let Some(iso) = args.iso else {
         anyhow::bail!("--iso HU is needed for one surface (e.g. --iso -300 for the skin)");
     };
+    crate::paths::output_file(out, "--out", &crate::paths::MESH_EXTENSIONS)?;
     let format = MeshFormat::from_path(out)?;
     let spinner = spinner();
     spinner.set_message(format!("reading {}", args.ct.display()));
     let t = Instant::now();
     let ct = load_ct(&args.ct, args.series.as_deref())?;
     let read_s = t.elapsed().as_secs_f64();
+    let values = sanity::CtValues::of(&ct.volume);
+    let label = format!("--ct {}", args.ct.display());
+    if !(values.min..=values.max).contains(&iso) {
+        spinner.finish_and_clear();
+        let cause = if values.looks_like_hu() {
+            String::new()
+        } else {
+            format!("; {}", values.not_hu(&label))
+        };
+        anyhow::bail!(
+            "--iso {iso} is outside the values of {} ({:.0}..{:.0}), so there is no surface{cause}",
+            args.ct.display(),
+            values.min,
+            values.max
+        );
+    }
+    if !values.looks_like_hu() {
+        spinner.suspend(|| {
+            eprintln!(
+                "warning: {} (--iso {iso} is taken in the volume's own units)",
+                values.not_hu(&label)
+            );
+        });
+    }
     spinner.set_message(format!("marching cubes at {iso} HU"));
     let t = Instant::now();
     let context = || format!("{} at {iso} HU", args.ct.display());
@@ -276,7 +378,7 @@ fn run_surface(args: &MeshArgs, out: &Path) -> Result<()> {
     let dims = ct.volume.dims();
     let components = mesh.component_count();
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "dims": dims,
@@ -290,9 +392,9 @@ fn run_surface(args: &MeshArgs, out: &Path) -> Result<()> {
                 "warnings": ct.warnings,
                 "out": out.display().to_string(),
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "{} × {} × {} voxels read in {read_s:.2} s; {} vertices, {} triangles, {:.0} mm², {components} pieces in {surface_s:.3} s; wrote {}",
             dims[0],
             dims[1],
@@ -301,7 +403,7 @@ fn run_surface(args: &MeshArgs, out: &Path) -> Result<()> {
             mesh.triangle_count(),
             mesh.area_mm2(),
             out.display()
-        );
+        )?;
     }
     Ok(())
 }

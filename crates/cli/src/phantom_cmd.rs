@@ -43,6 +43,11 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
         contrast: !args.no_contrast,
         ..PhantomOptions::default()
     };
+    for (flag, path) in [("--out", &args.out), ("--labels", &args.labels)] {
+        if let Some(path) = path {
+            crate::paths::output_file(path, flag, &["nii", "nii.gz"])?;
+        }
+    }
     let phantom = thorax_phantom(&options).context("cannot build the phantom")?;
     if let Some(out) = &args.out {
         write_nifti_f32(out, &phantom.ct)?;
@@ -66,7 +71,7 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
             .iter()
             .map(|(v, n)| ((*n).to_owned(), serde_json::json!(v)))
             .collect();
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "dims": ct.dims(),
@@ -80,7 +85,7 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
                 "label_values": labels,
                 "landmarks": landmarks,
             })
-        );
+        )?;
     } else {
         let [nx, ny, nz] = ct.dims();
         let written: Vec<String> = [&args.out, &args.scene]
@@ -88,7 +93,7 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
             .flatten()
             .map(|p| p.display().to_string())
             .collect();
-        println!(
+        outln!(
             "wrote {} ({nx}×{ny}×{nz} voxels of {} mm, LPS){}",
             written.join(" and "),
             options.voxel_mm,
@@ -96,9 +101,9 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
                 .as_ref()
                 .map(|p| format!(" and labels {}", p.display()))
                 .unwrap_or_default()
-        );
+        )?;
         for (name, p) in &phantom.landmarks {
-            println!("  {name:15} ({:.1}, {:.1}, {:.1}) mm", p.x, p.y, p.z);
+            outln!("  {name:15} ({:.1}, {:.1}, {:.1}) mm", p.x, p.y, p.z)?;
         }
     }
     Ok(())

@@ -18,7 +18,7 @@ pub struct RenderArgs {
     /// The scene folder; without it, the built-in phantom.
     #[arg(long)]
     scene: Option<PathBuf>,
-    /// The PNG to write.
+    /// The PNG to write (PNG only: the name must end in .png).
     #[arg(long)]
     out: PathBuf,
     /// The view: front (from anterior) or oblique.
@@ -83,6 +83,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     {
         bail!("--depth {d}: must be within 0 to 30 mm");
     }
+    crate::paths::output_file(&args.out, "--out", &["png"])?;
     let (scene, _) = crate::sim_cmd::load_scene(args.scene.as_deref())?;
     // The contact is found on the skin before the GPU starts, so a wrong point is one line.
     let press = match (args.contact, args.depth) {
@@ -110,7 +111,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let frame_ms = t.elapsed().as_secs_f64() * 1e3;
     save_png(&image, &args.out)?;
     if args.json {
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "out": args.out.display().to_string(),
@@ -123,15 +124,15 @@ pub fn run(args: &RenderArgs) -> Result<()> {
                 "tissues": scene.tissues.len(),
                 "contact_tip_mm": contact_tip.map(|p| p.to_array()),
             })
-        );
+        )?;
     } else {
-        println!(
+        outln!(
             "wrote {} ({width}×{height}, {}, {} tissues) in {frame_ms:.0} ms on {}",
             args.out.display(),
             stereo.name(),
             scene.tissues.len(),
             gpu.adapter_summary()
-        );
+        )?;
     }
     Ok(())
 }

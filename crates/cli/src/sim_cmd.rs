@@ -127,6 +127,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
              for a run a driver moves)"
         );
     };
+    let script_path = &crate::paths::input_file(script_path, "--script", "script file (TOML)", None)?;
     let text = std::fs::read_to_string(script_path)
         .with_context(|| format!("cannot read {}", script_path.display()))?;
     let script = Script::parse(&text).with_context(|| script_path.display().to_string())?;
@@ -239,9 +240,9 @@ fn report(args: &SimArgs, result: &RunResult, peers_rejected: Option<u64>) -> Re
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
     if args.json {
-        println!("{json}");
+        outln!("{json}")?;
     } else {
-        print_human(result);
+        print_human(result)?;
     }
     Ok(())
 }
@@ -332,10 +333,10 @@ fn result_json(r: &RunResult) -> serde_json::Value {
     json
 }
 
-fn print_human(r: &RunResult) {
+fn print_human(r: &RunResult) -> Result<()> {
     let m = &r.metrics;
-    println!("outcome: {}  (score {:.0})", m.outcome().name(), m.score());
-    println!(
+    outln!("outcome: {}  (score {:.0})", m.outcome().name(), m.score())?;
+    outln!(
         "attempts {}, redirections {}, max depth {:.1} mm, complications: {}",
         m.attempts,
         m.redirections,
@@ -344,24 +345,24 @@ fn print_human(r: &RunResult) {
             [] => "none".to_owned(),
             c => c.join(", "),
         }
-    );
+    )?;
     if let Some(t) = m.time_to_flashback_s() {
-        println!("time to flashback {t:.2} s");
+        outln!("time to flashback {t:.2} s")?;
     }
     if let (Some(a), Some(n)) = (m.angle_to_skin_deg, m.angle_to_notch_deg) {
-        println!("needle {a:.0}° to the skin, {n:.0}° from the direction to the sternal notch");
+        outln!("needle {a:.0}° to the skin, {n:.0}° from the direction to the sternal notch")?;
     }
-    println!(
+    outln!(
         "servo {:.1} Hz, period error p99 {:.1} µs, {} overruns, tick compute p99 {:.1} µs",
         r.servo.rate_hz, r.servo.period_error_p99_us, r.servo.overruns, r.servo.compute_p99_us
-    );
+    )?;
     let causes: Vec<String> = r
         .safety
         .trips
         .iter()
         .map(|t| format!("{} at {:.3} s", t.cause, t.time_s))
         .collect();
-    println!(
+    outln!(
         "safety: largest force to the device {:.2} N, {} trips{}, {} stale periods",
         r.safety.max_rendered_force_n,
         r.safety.trip_count,
@@ -371,13 +372,15 @@ fn print_human(r: &RunResult) {
             format!(" ({})", causes.join(", "))
         },
         r.safety.stale_periods
-    );
+    )?;
     if let Some(log) = &r.log {
-        println!("log: {}", log.display());
+        outln!("log: {}", log.display())?;
     }
+    Ok(())
 }
 
 fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
+    let path = &crate::paths::input_file(path, "--replay", "session log", Some("session.jsonl"))?;
     let log = read_log(path)?;
     let scene_dir = match (&args.scene, log.header.scene.as_str()) {
         (Some(dir), _) => Some(dir.clone()),
@@ -406,9 +409,9 @@ fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
     json["gaps"] = serde_json::json!(log.gaps);
     json["matches_recorded"] = serde_json::json!(matches);
     if args.json {
-        println!("{json}");
+        outln!("{json}")?;
     } else {
-        println!(
+        outln!(
             "replayed {} ticks{}: outcome {} (score {:.0}), attempts {}, max depth {:.1} mm",
             log.ticks.len(),
             if log.truncated {
@@ -420,11 +423,11 @@ fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
             metrics.score(),
             metrics.attempts,
             metrics.max_depth_mm
-        );
+        )?;
         match matches {
-            Some(true) => println!("identical to the recorded summary"),
-            Some(false) => println!("DIFFERS from the recorded summary"),
-            None => println!("the log has no summary (the run did not end normally)"),
+            Some(true) => outln!("identical to the recorded summary")?,
+            Some(false) => outln!("DIFFERS from the recorded summary")?,
+            None => outln!("the log has no summary (the run did not end normally)")?,
         }
     }
     match differing {

@@ -91,7 +91,7 @@ fn within_errors(fit: &Value, key: &str, truth: f64, k: f64) {
 fn clem_fit_of_a_synthetic_profile_recovers_the_truth() {
     let dir = tempfile::tempdir().unwrap();
     let csv = clem_csv(dir.path());
-    let v = json(&clem(&[
+    let out = json(&clem(&[
         "fit",
         "--profile",
         s(&csv),
@@ -99,13 +99,16 @@ fn clem_fit_of_a_synthetic_profile_recovers_the_truth() {
         "clem",
         "--json",
     ]));
+    // One model has the shape of all: `models` by name and `ranking`.
+    assert_eq!(out["ranking"], serde_json::json!(["clem"]));
+    let v = &out["models"]["clem"];
     assert_eq!(v["model"], "clem");
-    within_errors(&v, "alpha", ALPHA, 4.0);
-    within_errors(&v, "c1", C1, 4.0);
-    within_errors(&v, "c2", C2, 4.0);
+    within_errors(v, "alpha", ALPHA, 4.0);
+    within_errors(v, "c1", C1, 4.0);
+    within_errors(v, "c2", C2, 4.0);
     // The noise is at most 0.003 mm of a 3 mm indentation: 0.001 in normalised units.
-    assert!(f(&v, "rmse") > 0.0 && f(&v, "rmse") < 1e-3, "{v}");
-    assert!(f(&v, "max_abs_error") >= f(&v, "rmse") && f(&v, "max_abs_error") < 3e-3);
+    assert!(f(v, "rmse") > 0.0 && f(v, "rmse") < 1e-3, "{v}");
+    assert!(f(v, "max_abs_error") >= f(v, "rmse") && f(v, "max_abs_error") < 3e-3);
     assert_eq!(v["samples"], 61);
     assert!(v["jump_at_radius"].as_f64().unwrap() < 1e-3);
 }
@@ -301,7 +304,7 @@ fn scan_pair_fit_recovers_the_truth() {
     // measured weight by about 1/1.02: C2 = ln w(0) takes it up (about −0.02), while α and
     // C1, the shape, stay within their standard errors.
     for (pressed, tolerance) in [(&pressed_mesh, 0.025), (&pressed_cloud, 0.03)] {
-        let v = json(&clem(&[
+        let out = json(&clem(&[
             "fit",
             "--rest",
             s(&rest),
@@ -314,19 +317,20 @@ fn scan_pair_fit_recovers_the_truth() {
             "clem",
             "--json",
         ]));
-        println!("{}: {v}", pressed.display());
+        println!("{}: {out}", pressed.display());
+        let v = &out["models"]["clem"];
         assert_eq!(v["model"], "clem");
-        let scan = &v["scan"];
+        let scan = &out["scan"];
         assert!(scan["used"].as_u64().unwrap() > 2000, "{scan}");
         assert!(scan["summary"].as_str().unwrap().contains("radial bins"));
         assert_eq!(v["samples"], 31, "bins at r = 0, 0.5, ... 15 mm");
-        within_errors(&v, "alpha", ALPHA, 3.0);
-        within_errors(&v, "c1", C1, 3.0);
-        assert!((f(&v, "alpha") - ALPHA).abs() < 0.2 * ALPHA, "{v}");
-        assert!((f(&v, "c1") - C1).abs() < 0.03 * C1, "{v}");
-        assert!(f(&v, "c2") < 0.0 && f(&v, "c2") > -0.035, "{v}");
-        assert!(f(&v, "rmse") < 0.01, "{v}");
-        let fitted = ClemProfile::new(f(&v, "alpha"), f(&v, "c1"), f(&v, "c2"), 15.0).unwrap();
+        within_errors(v, "alpha", ALPHA, 3.0);
+        within_errors(v, "c1", C1, 3.0);
+        assert!((f(v, "alpha") - ALPHA).abs() < 0.2 * ALPHA, "{v}");
+        assert!((f(v, "c1") - C1).abs() < 0.03 * C1, "{v}");
+        assert!(f(v, "c2") < 0.0 && f(v, "c2") > -0.035, "{v}");
+        assert!(f(v, "rmse") < 0.01, "{v}");
+        let fitted = ClemProfile::new(f(v, "alpha"), f(v, "c1"), f(v, "c2"), 15.0).unwrap();
         let w0 = fitted.weight(0.0);
         for k in 0..=30 {
             let r = 0.5 * k as f64;

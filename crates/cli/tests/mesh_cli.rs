@@ -170,7 +170,7 @@ fn contrast_ct_scene_with_a_label_mask() {
         dir.join("subclavian_artery_left.nii.gz").to_str().unwrap(),
         dir.join("aorta.nii.gz").to_str().unwrap(),
         "--landmark",
-        "insertion_site=10,-60,20",
+        "insertion_site=40,-150,785.6",
         "--json",
     ]));
     let roles: Vec<(&str, &str)> = v["tissues"]
@@ -187,7 +187,7 @@ fn contrast_ct_scene_with_a_label_mask() {
     assert!(roles.contains(&("aorta", "artery")), "{roles:?}");
     assert_eq!(
         v["landmarks"]["insertion_site"],
-        serde_json::json!([10.0, -60.0, 20.0])
+        serde_json::json!([40.0, -150.0, 785.6])
     );
     assert!(v["landmarks"]["artery_target"].is_array());
     let read = clem_anatomy::read_scene(&scene).unwrap();

@@ -261,7 +261,9 @@ fn max_duration_s_sets_the_longest_run_allowed() {
                 &short,
                 &format!("--max-duration-s={bad}"),
             ],
-            &["--max-duration-s", "positive number of seconds"],
+            // 0 and -3 are refused by the run ("a positive number of seconds"), nan and inf
+            // already by the parser ("not a finite number").
+            &["--max-duration-s", bad],
         );
     }
     let v = json(&clem(&[

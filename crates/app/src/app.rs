@@ -5,17 +5,19 @@ use crate::input::{
     HOVER_STANDOFF_MM, HandDriver, ORBIT_KEY_RAD, ORBIT_RAD_PER_PX, STEP_MM, Stylus, ZOOM_PER_POINT,
 };
 use crate::loading::{Loader, PreparedScene, SceneSource};
-use crate::panels::{self, PanelAction, PanelState, Readout, TissueToggle};
-use crate::plot::ForceSample;
+use crate::material::{FINGER_SET, MaterialChoice, NEEDLE_SET, choose_materials};
+use crate::panels::{self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle};
 use crate::status::{DeviceMonitor, DeviceStatus};
 use crate::view3d::{
     SceneMeshes, ViewTexture, add_scene, apply_materials, apply_snapshot, frame_desc, home_camera,
     pick_ray,
 };
 use anyhow::{Context, Result, anyhow, bail};
-use clem_haptics::{HapticDevice, Servo, ServoConfig, ServoHandle, ServoState};
+use clem_haptics::{DeviceModel, HapticDevice, Servo, ServoConfig, ServoHandle, ServoState};
 use clem_render::{Camera, FrameDesc, Renderer, StereoMode};
-use clem_sim::{Session, SessionView, SkinView, Snapshot, session_field};
+use clem_sim::{
+    Session, SessionConfig, SessionView, SkinView, Snapshot, Tracer, session_field, trace_channel,
+};
 use crossbeam_channel::Receiver;
 use eframe::egui;
 use eframe::egui_wgpu;
@@ -37,6 +39,10 @@ pub struct TrainerOptions {
     pub ct: Option<PathBuf>,
     /// The haptic device.
     pub device: DeviceChoice,
+    /// The limits the virtual device takes (a real device reports its own).
+    pub device_model: DeviceModel,
+    /// The skin's parameter sets (see [`crate::material::choose_materials`]).
+    pub materials: Option<MaterialChoice>,
     /// The stereo layout to start with.
     pub stereo: StereoMode,
     /// The skin's opacity to start with, 0..1 (0.3 shows the vessels).
@@ -70,6 +76,8 @@ impl Default for TrainerOptions {
             scene: None,
             ct: None,
             device: DeviceChoice::Virtual,
+            device_model: DeviceModel::Touch,
+            materials: None,
             stereo: StereoMode::Mono,
             skin_opacity: 1.0,
             window_size: [1280.0, 800.0],
@@ -137,7 +145,10 @@ pub fn run_trainer(mut options: TrainerOptions) -> Result<()> {
         options.status_every =
             status_every_from_env(std::env::var_os(STATUS_EVERY_ENV).as_deref())?;
     }
-    let device = PendingDevice::open(&options.device)?;
+    let device = PendingDevice::open(&options.device, options.device_model)?;
+    if options.materials.is_none() {
+        options.materials = Some(choose_materials(None, NEEDLE_SET, FINGER_SET)?);
+    }
     check_display(
         std::env::var_os("DISPLAY").as_deref(),
         std::env::var_os("WAYLAND_DISPLAY").as_deref(),
@@ -211,7 +222,14 @@ impl TrainerApp {
             .clone()
             .context("eframe started without its wgpu renderer")?;
         let ctx = cc.egui_ctx.clone();
-        let loader = Loader::start(source, move || ctx.request_repaint());
+        let config = SessionConfig::with_skin(
+            options
+                .materials
+                .as_ref()
+                .map(|m| m.mechanics.clone())
+                .context("the trainer's parameter sets were not chosen")?,
+        );
+        let loader = Loader::start(source, config, move || ctx.request_repaint());
         Ok(Self {
             render_state,
             options,
@@ -290,14 +308,18 @@ struct Trainer {
     camera_drag: Option<egui::Pos2>,
     stylus: Stylus,
     servo: Option<ServoHandle>,
-    /// Every servo tick's state (for the device status: a trip lasts a few ticks).
+    /// Every servo tick's state (for the device status: a trip lasts a few ticks; and the
+    /// force plot's trace).
     records: Option<Receiver<ServoState>>,
+    /// Pairs each servo tick's state with the session's facts of the tick (the force trace).
+    tracer: Tracer,
     device_monitor: DeviceMonitor,
     /// The device status last written to stderr, and when.
     reported_status: Option<(DeviceStatus, Instant)>,
     view: SessionView,
     hand: Option<HandDriver>,
     device_choice: DeviceChoice,
+    device_model: DeviceModel,
     device_label: String,
     panel: PanelState,
     error: Option<String>,
@@ -329,7 +351,7 @@ impl Trainer {
             setter,
             label,
         } = device.place(stylus.target_mm(), prepared.start_mm);
-        let (mut servo, view) = start_servo(&prepared, device)?;
+        let (mut servo, view, tracer, mapping) = start_servo(&prepared, device)?;
         let records = servo.take_records();
         let tissues = prepared
             .scene
@@ -342,6 +364,11 @@ impl Trainer {
             })
             .collect();
         let mut panel = PanelState::new(&prepared.config.skin, tissues);
+        if let Some(m) = &options.materials {
+            panel.model = ModelChoice::new(&prepared.config.skin, &m.available);
+        }
+        panel.model.mapping = mapping;
+        panel.applied = panel.model.clone();
         panel.skin_opacity = opacity;
         panel.stereo.mode = options.stereo;
         Ok(Self {
@@ -354,6 +381,7 @@ impl Trainer {
             stylus,
             servo: Some(servo),
             records,
+            tracer,
             device_monitor: DeviceMonitor::new(),
             reported_status: None,
             view,
@@ -362,6 +390,7 @@ impl Trainer {
                 .transpose()
                 .context("cannot start the virtual hand")?,
             device_choice: options.device.clone(),
+            device_model: options.device_model,
             device_label: label,
             panel,
             error: None,
@@ -385,6 +414,7 @@ impl Trainer {
             _ => {
                 let opened = open_device(
                     &self.device_choice,
+                    self.device_model,
                     self.stylus.target_mm(),
                     self.prepared.start_mm,
                 )?;
@@ -396,8 +426,11 @@ impl Trainer {
                 opened.device
             }
         };
-        let (mut servo, view) = start_servo(&self.prepared, device)?;
+        let (mut servo, view, tracer, mapping) = start_servo(&self.prepared, device)?;
+        self.panel.model.mapping = mapping.clone();
+        self.panel.applied.mapping = mapping;
         self.records = servo.take_records();
+        self.tracer = tracer;
         self.device_monitor.reset();
         self.servo = Some(servo);
         self.view = view;
@@ -412,13 +445,11 @@ impl Trainer {
             .to_mechanics()
             .map_err(|e| anyhow!("{e}"))?;
         let skin = &self.prepared.scene.tissues[self.prepared.skin_index].mesh;
-        let skin_view = SkinView::new(skin, mechanics).context("cannot index the skin")?;
-        let mut config = self.prepared.config.clone();
-        config.skin = mechanics;
-        // As in `SessionConfig::shipped`: palpation feels the finger profile's stiffness.
-        let finger_k = mechanics.finger_stiffness_n_per_mm();
-        config.palpation.skin.stiffness_n_per_mm = finger_k;
-        config.palpation.bone_stiffness_n_per_mm = (6.0 * finger_k).max(1.0);
+        let skin_view = SkinView::new(skin, mechanics.clone()).context("cannot index the skin")?;
+        let config = SessionConfig {
+            device: self.prepared.config.device.clone(),
+            ..SessionConfig::with_skin(mechanics)
+        };
         // Put the drawn skin back at rest before the deformer is replaced.
         let rest = Snapshot::default();
         apply_snapshot(
@@ -430,7 +461,7 @@ impl Trainer {
         )?;
         self.prepared.skin_view = skin_view;
         self.prepared.config = config;
-        self.panel.applied = self.panel.model;
+        self.panel.applied = self.panel.model.clone();
         self.restart()
     }
 
@@ -501,6 +532,7 @@ impl Trainer {
         if let Some(records) = &self.records {
             for state in records.try_iter() {
                 self.device_monitor.observe(&state);
+                self.panel.plot.push(&self.tracer.row(&state));
             }
         }
         if let Some(h) = &mut self.servo {
@@ -530,11 +562,19 @@ impl Trainer {
             }
             None => (None, false),
         };
+        // What the device renders (after the mapping and the safety), not the field's force.
+        let commanded = self
+            .servo
+            .as_mut()
+            .map_or(clem_geom::DVec3::ZERO, |h| h.state().force_n);
+        let (force_n, axial_n, tissue_force_n) =
+            panels::shown_forces(commanded, self.panel.plot.latest());
         Readout {
             mode: s.mode,
             depth_mm: s.depth_mm,
-            force_n: s.force_n.length(),
-            axial_n: s.axial_n,
+            force_n,
+            axial_n,
+            tissue_force_n,
             inserted: s.inserted,
             in_contact: s.skin_contact.is_some(),
             tip_tissue: s.tip_tissue,
@@ -553,7 +593,6 @@ impl Trainer {
         // The one snapshot this frame draws, plots and shows (the servo renders its force).
         let snapshot = self.view.latest();
         self.panel.readout = self.readout(&snapshot);
-        self.panel.plot.push(ForceSample::from_snapshot(&snapshot));
         let mut actions = Vec::new();
         self.keyboard(ui, &mut actions);
         egui::Panel::right("clem_side_panel")
@@ -735,26 +774,8 @@ impl Trainer {
         ui.scope_builder(egui::UiBuilder::new().max_rect(badge), |ui| {
             panels::device_badge(ui, &self.panel.readout.device_status);
         });
-        let mode = match s.mode {
-            clem_sim::ToolMode::Needle => "needle",
-            clem_sim::ToolMode::Palpate => "finger (palpation)",
-        };
-        let state = if s.inserted {
-            format!("inserted {:.1} mm", s.depth_mm)
-        } else if s.skin_contact.is_some() {
-            format!("pressing {:.1} mm", s.depth_mm.max(0.0))
-        } else {
-            "hovering".to_owned()
-        };
         let press = self.stylus.hand_depth_mm() + HOVER_STANDOFF_MM;
-        let text = format!(
-            "{mode} · {state} · hand {press:.1} mm · {:.1} N · {} · {:.1} fps ({:.0} ms CPU)\n\
-             hover: aim · left-drag down / Shift+wheel / Down, Up: press · P: needle/finger · W: withdraw · right-drag / Left, Right: orbit · R: reset view",
-            s.force_n.length(),
-            desc.stereo.name(),
-            self.fps,
-            self.frame_ms
-        );
+        let text = panels::hud_text(&self.panel.readout, press, desc.stereo.name(), self.fps);
         ui.painter().text(
             rect.left_bottom() + egui::vec2(12.0, -12.0),
             egui::Align2::LEFT_BOTTOM,
@@ -773,21 +794,30 @@ const RECORD_CAPACITY: usize = 4096;
 const STATUS_LINE_EVERY: Duration = Duration::from_secs(1);
 
 /// Starts the servo with a new session of the prepared scene on `device`; every tick's state
-/// goes to its record channel (for the device status).
+/// goes to its record channel (for the device status and, with the session's facts the
+/// tracer takes, the force plot).
 fn start_servo(
     prepared: &PreparedScene,
     device: Box<dyn HapticDevice>,
-) -> Result<(ServoHandle, SessionView)> {
-    let session = Session::new(&prepared.scene, prepared.config.clone())
-        .context("cannot start a session on this scene")?;
-    let (field, view) = session_field(session, None);
+) -> Result<(ServoHandle, SessionView, Tracer, String)> {
+    // The forces are mapped for the device that renders them (its own limits).
+    let config = SessionConfig {
+        device: device.capabilities(),
+        ..prepared.config.clone()
+    };
+    let session =
+        Session::new(&prepared.scene, config).context("cannot start a session on this scene")?;
+    let mapping = session.mapping().describe();
+    let (mut field, view) = session_field(session, None);
+    let (facts, tracer) = trace_channel();
+    field.trace_to(facts);
     let config = ServoConfig {
         record_capacity: RECORD_CAPACITY,
         record_every_ticks: 1,
         ..ServoConfig::default()
     };
     let servo = Servo::spawn(device, field, config).context("cannot start the servo")?;
-    Ok((servo, view))
+    Ok((servo, view, tracer, mapping))
 }
 
 /// Wheel notches this frame (positive: wheel turned up / away from the user).

@@ -10,8 +10,8 @@
 
 use anyhow::{Context, Result, bail};
 use clem_haptics::{
-    Capabilities, DeviceError, HapticDevice, OpenHapticsDevice, TargetSetter, ToolState, UdpConfig,
-    UdpDevice, VirtualDevice, VirtualDeviceConfig,
+    Capabilities, DeviceError, DeviceModel, HapticDevice, OpenHapticsDevice, TargetSetter,
+    ToolState, UdpConfig, UdpDevice, VirtualDevice, VirtualDeviceConfig,
 };
 use glam::{DMat3, DQuat, DVec3};
 use std::fmt;
@@ -162,8 +162,9 @@ impl fmt::Debug for OpenedDevice {
 /// OpenHaptics) is one error line and a failed start, not a window that waits for nothing.
 /// [`PendingDevice::place`] puts it in the scene once the scene is ready.
 pub enum PendingDevice {
-    /// The virtual device (made when placed: it starts at the hover point).
-    Virtual,
+    /// The virtual device with a device model's limits (made when placed: it starts at the
+    /// hover point).
+    Virtual(DeviceModel),
     /// A real device in its own frame.
     Real {
         /// The device.
@@ -176,7 +177,7 @@ pub enum PendingDevice {
 impl fmt::Debug for PendingDevice {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Self::Virtual => f.write_str("PendingDevice::Virtual"),
+            Self::Virtual(model) => write!(f, "PendingDevice::Virtual({})", model.name()),
             Self::Real { label, .. } => f
                 .debug_struct("PendingDevice::Real")
                 .field("label", label)
@@ -187,10 +188,11 @@ impl fmt::Debug for PendingDevice {
 
 impl PendingDevice {
     /// Opens the chosen device: binds the UDP bridge's socket, or opens OpenHaptics; the
-    /// virtual device needs nothing yet.
-    pub fn open(choice: &DeviceChoice) -> Result<Self> {
+    /// virtual device needs nothing yet (it takes the limits of `model`; a real device reports
+    /// its own).
+    pub fn open(choice: &DeviceChoice, model: DeviceModel) -> Result<Self> {
         match choice {
-            DeviceChoice::Virtual => Ok(Self::Virtual),
+            DeviceChoice::Virtual => Ok(Self::Virtual(model)),
             DeviceChoice::Udp(addr) => {
                 if addr.trim().is_empty() {
                     bail!("--device udp:ADDR needs an address");
@@ -222,10 +224,10 @@ impl PendingDevice {
     /// `skin_point_mm`.
     pub fn place(self, rest_mm: DVec3, skin_point_mm: DVec3) -> OpenedDevice {
         match self {
-            Self::Virtual => {
+            Self::Virtual(model) => {
                 let (device, setter) = VirtualDevice::shared(VirtualDeviceConfig {
                     initial_position_mm: rest_mm,
-                    ..VirtualDeviceConfig::default()
+                    ..VirtualDeviceConfig::for_model(model)
                 });
                 OpenedDevice {
                     device: Box::new(device),
@@ -249,10 +251,11 @@ impl PendingDevice {
 /// [`PendingDevice::place`]).
 pub fn open_device(
     choice: &DeviceChoice,
+    model: DeviceModel,
     rest_mm: DVec3,
     skin_point_mm: DVec3,
 ) -> Result<OpenedDevice> {
-    Ok(PendingDevice::open(choice)?.place(rest_mm, skin_point_mm))
+    Ok(PendingDevice::open(choice, model)?.place(rest_mm, skin_point_mm))
 }
 
 #[cfg(test)]
@@ -287,12 +290,17 @@ mod tests {
         let taken = std::net::UdpSocket::bind("127.0.0.1:0").unwrap();
         let addr = taken.local_addr().unwrap().to_string();
         for bad in [addr.as_str(), "not-an-address"] {
-            let e = PendingDevice::open(&DeviceChoice::Udp(bad.to_owned())).unwrap_err();
+            let e = PendingDevice::open(&DeviceChoice::Udp(bad.to_owned()), DeviceModel::Touch)
+                .unwrap_err();
             let m = format!("{e:#}");
             assert!(m.contains(&format!("UDP haptic bridge on {bad}")), "{m}");
             assert!(!m.contains('\n'), "{m}");
         }
-        let free = PendingDevice::open(&DeviceChoice::Udp("127.0.0.1:0".to_owned())).unwrap();
+        let free = PendingDevice::open(
+            &DeviceChoice::Udp("127.0.0.1:0".to_owned()),
+            DeviceModel::Touch,
+        )
+        .unwrap();
         let opened = free.place(DVec3::ZERO, DVec3::new(0.0, 10.0, 0.0));
         assert!(
             opened.label.starts_with("UDP bridge on 127.0.0.1:"),
@@ -300,7 +308,8 @@ mod tests {
             opened.label
         );
         assert!(opened.setter.is_none());
-        let virtual_device = PendingDevice::open(&DeviceChoice::Virtual).unwrap();
+        let virtual_device =
+            PendingDevice::open(&DeviceChoice::Virtual, DeviceModel::Touch).unwrap();
         assert!(
             virtual_device
                 .place(DVec3::ZERO, DVec3::ZERO)

@@ -21,6 +21,7 @@ pub mod device;
 pub mod frame_cost;
 pub mod input;
 pub mod loading;
+pub mod material;
 pub mod panels;
 pub mod plot;
 pub mod status;

@@ -118,7 +118,7 @@ pub fn prepare(scene: Scene, config: SessionConfig) -> Result<PreparedScene> {
         .position(|t| t.role == clem_anatomy::TissueRole::Skin)
         .with_context(|| format!("scene '{}' has no tissue with role skin", scene.name))?;
     let skin = &scene.tissues[skin_index].mesh;
-    let skin_view = SkinView::new(skin, config.skin).context("cannot index the skin")?;
+    let skin_view = SkinView::new(skin, config.skin.clone()).context("cannot index the skin")?;
     let caster = RayCaster::new(skin).context("cannot index the skin for picking")?;
     let uploader = SkinUploader::new(skin);
     let (start_mm, start_normal) = start_point(&scene, &caster);
@@ -172,9 +172,14 @@ pub struct Loader {
 }
 
 impl Loader {
-    /// Starts building `source` on its own thread; `wake` is called after each message (to
+    /// Starts building `source` on its own thread for a session with `config`; `wake` is
+    /// called after each message (to
     /// repaint the window).
-    pub fn start(source: SceneSource, wake: impl Fn() + Send + 'static) -> Self {
+    pub fn start(
+        source: SceneSource,
+        config: SessionConfig,
+        wake: impl Fn() + Send + 'static,
+    ) -> Self {
         let (tx, rx) = channel();
         let what = source.describe();
         let spawned = std::thread::Builder::new()
@@ -185,7 +190,6 @@ impl Loader {
                     wake();
                 };
                 let result = (|| -> Result<PreparedScene> {
-                    let config = SessionConfig::shipped()?;
                     let scene = load_scene(&source, &mut |s| send(LoadEvent::Step(s.to_owned())))?;
                     send(LoadEvent::Step("indexing the skin".to_owned()));
                     prepare(scene, config)

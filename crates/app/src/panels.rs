@@ -8,67 +8,93 @@
 use crate::plot::ForcePlot;
 use crate::status::DeviceStatus;
 use clem_anatomy::TissueRole;
+use clem_geom::DVec3;
 use clem_haptics::ServoStats;
+use clem_model::AnyProfile;
 use clem_render::{Camera, StereoMode, StereoRig};
-use clem_sim::{Metrics, Outcome, SkinMechanics, ToolMode};
+use clem_sim::{Metrics, Outcome, SkinMechanics, ToolMaterial, ToolMode, TraceRow};
 use eframe::egui;
 use egui::{Color32, RichText};
 
-/// The deformation model's parameters as edited in the panel: the continuum (K0) profile of
-/// the needle and of the fingertip (λ, contact radius a, cut-off radius R, mm).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ModelParams {
-    /// Needle: decay length λ, mm.
-    pub needle_lambda_mm: f64,
-    /// Needle: contact radius a, mm.
-    pub needle_contact_radius_mm: f64,
-    /// Needle: cut-off radius R, mm.
-    pub needle_radius_mm: f64,
-    /// Finger: decay length λ, mm.
-    pub finger_lambda_mm: f64,
-    /// Finger: contact radius a, mm.
-    pub finger_contact_radius_mm: f64,
-    /// Finger: cut-off radius R, mm.
-    pub finger_radius_mm: f64,
-    /// The foundation stiffness E/L0, N/mm³ (not edited; shown for the stiffness).
-    pub foundation_n_per_mm3: f64,
+/// The skin's parameter sets as chosen in the panel: one for the needle and one for the
+/// fingertip, each with its model (C-LEM or continuum), its stiffness and its source, from the
+/// sets on offer (the shipped two and a `--params` file's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelChoice {
+    /// The sets on offer.
+    pub available: Vec<ToolMaterial>,
+    /// The needle's, an index into `available`.
+    pub needle: usize,
+    /// The finger's, an index into `available`.
+    pub finger: usize,
+    /// What the haptic mapping does on the device, e.g. "on Geomagic Touch (nominal): needle
+    /// forces × 1.00, finger × 0.46 of the tissue's".
+    pub mapping: String,
 }
 
-impl ModelParams {
-    /// The parameters of these mechanics.
-    pub fn from_mechanics(m: &SkinMechanics) -> Self {
-        use clem_model::Profile as _;
+impl ModelChoice {
+    /// The choice of `mechanics`' two sets, with `more` on offer as well.
+    pub fn new(mechanics: &SkinMechanics, more: &[ToolMaterial]) -> Self {
+        let mut available: Vec<ToolMaterial> = Vec::new();
+        for m in [&mechanics.needle, &mechanics.finger]
+            .into_iter()
+            .chain(more)
+        {
+            if !available.contains(m) {
+                available.push(m.clone());
+            }
+        }
+        let index = |m: &ToolMaterial| available.iter().position(|a| a == m).unwrap_or(0);
         Self {
-            needle_lambda_mm: m.needle.lambda_mm(),
-            needle_contact_radius_mm: m.needle.contact_radius_mm(),
-            needle_radius_mm: m.needle.radius_mm(),
-            finger_lambda_mm: m.finger.lambda_mm(),
-            finger_contact_radius_mm: m.finger.contact_radius_mm(),
-            finger_radius_mm: m.finger.radius_mm(),
-            foundation_n_per_mm3: m.foundation_n_per_mm3,
+            needle: index(&mechanics.needle),
+            finger: index(&mechanics.finger),
+            available,
+            mapping: String::new(),
         }
     }
 
-    /// The mechanics these parameters describe, or why they are not valid.
+    /// The mechanics of the chosen sets.
     pub fn to_mechanics(&self) -> Result<SkinMechanics, String> {
-        let needle = clem_model::ContinuumProfile::new(
-            self.needle_lambda_mm,
-            self.needle_contact_radius_mm,
-            self.needle_radius_mm,
-        )
-        .map_err(|e| format!("needle profile: {e}"))?;
-        let finger = clem_model::ContinuumProfile::new(
-            self.finger_lambda_mm,
-            self.finger_contact_radius_mm,
-            self.finger_radius_mm,
-        )
-        .map_err(|e| format!("finger profile: {e}"))?;
+        let get = |i: usize| {
+            self.available
+                .get(i)
+                .cloned()
+                .ok_or_else(|| format!("no parameter set {i}"))
+        };
         Ok(SkinMechanics {
-            needle,
-            finger,
-            foundation_n_per_mm3: self.foundation_n_per_mm3,
+            needle: get(self.needle)?,
+            finger: get(self.finger)?,
         })
     }
+
+    /// Whether the same sets are chosen as in `other`.
+    pub fn same_sets(&self, other: &Self) -> bool {
+        self.needle == other.needle && self.finger == other.finger
+    }
+}
+
+/// One line on a set: its name, model and parameters, and its stiffness.
+pub fn describe_set(m: &ToolMaterial) -> String {
+    use clem_model::Profile as _;
+    let shape = match &m.profile {
+        AnyProfile::Clem(p) => format!(
+            "C-LEM α {:.4}, C1 {:.4}, C2 {:.3}",
+            p.alpha(),
+            p.c1(),
+            p.c2()
+        ),
+        AnyProfile::Continuum(p) => format!(
+            "continuum λ {:.2} mm, a {:.2} mm",
+            p.lambda_mm(),
+            p.contact_radius_mm()
+        ),
+    };
+    format!(
+        "{}: {shape}, R {:.0} mm; {:.3} N/mm",
+        m.set,
+        m.profile.radius_mm(),
+        m.stiffness_n_per_mm
+    )
 }
 
 /// Stereo settings: the layout and the physical rig.
@@ -133,17 +159,23 @@ pub struct TissueToggle {
     pub visible: bool,
 }
 
-/// What the procedure panel shows, taken from one servo snapshot and the servo's statistics.
+/// What the procedure panel (and the HUD) shows, taken from one servo snapshot, the servo's
+/// latest state (the force the device renders) and its statistics.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Readout {
     /// Needle or finger.
     pub mode: ToolMode,
     /// Depth of the tip past the skin, mm.
     pub depth_mm: f64,
-    /// |force| on the tool, N.
+    /// |force| the device is commanded, after the haptic mapping and the servo's safety, N.
     pub force_n: f64,
-    /// The axial force on the needle (negative resists), or the finger's normal force, N.
+    /// That rendered force along the tool's axis, N, positive against the motion (resisting
+    /// the needle's insertion; the skin pushing the finger back): the force trace's
+    /// `rendered_force_n`.
     pub axial_n: f64,
+    /// The tissue's force along the same axis, N (before the mapping and the device's
+    /// limits): the force trace's `force_n`.
+    pub tissue_force_n: f64,
     /// Whether the needle is through the skin.
     pub inserted: bool,
     /// Whether the skin is dented (tenting or palpation).
@@ -169,10 +201,10 @@ pub struct Readout {
 /// Everything the side panel shows and edits.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PanelState {
-    /// The model parameters being edited.
-    pub model: ModelParams,
-    /// The parameters in use.
-    pub applied: ModelParams,
+    /// The parameter sets being chosen.
+    pub model: ModelChoice,
+    /// The sets in use.
+    pub applied: ModelChoice,
     /// Why the last "Apply" was refused.
     pub model_error: Option<String>,
     /// Skin opacity, 0..1 (0.3 shows the vessels).
@@ -190,10 +222,10 @@ pub struct PanelState {
 impl PanelState {
     /// The panel for these mechanics and tissues, with everything at its default.
     pub fn new(mechanics: &SkinMechanics, tissues: Vec<TissueToggle>) -> Self {
-        let model = ModelParams::from_mechanics(mechanics);
+        let model = ModelChoice::new(mechanics, &[]);
         Self {
+            applied: model.clone(),
             model,
-            applied: model,
             model_error: None,
             skin_opacity: 1.0,
             stereo: StereoSettings::default(),
@@ -207,7 +239,7 @@ impl PanelState {
 /// What the user asked for in the panels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PanelAction {
-    /// Use the edited model parameters (rebuilds the skin's deformer and the session).
+    /// Use the chosen parameter sets (rebuilds the skin's deformer and the session).
     ApplyModel,
     /// Start a new attempt (a new session; the needle is withdrawn).
     NewAttempt,
@@ -243,61 +275,37 @@ fn section(ui: &mut egui::Ui, title: &str, add: impl FnOnce(&mut egui::Ui)) {
         .show(ui, add);
 }
 
-/// The deformation model and its parameters, with Apply and Revert.
+/// The parameter sets of the needle and the finger (each with its model, stiffness and
+/// source), the haptic mapping, with Apply and Revert.
 pub fn model_section(ui: &mut egui::Ui, state: &mut PanelState, actions: &mut Vec<PanelAction>) {
-    ui.label("Continuum (K0) profile: w(r) = K0(max(r,a)/λ) / K0(a/λ) for r ≤ R");
     let m = &mut state.model;
-    egui::Grid::new("model_grid")
-        .num_columns(3)
-        .spacing([8.0, 4.0])
-        .show(ui, |ui| {
-            ui.label("");
-            ui.label(RichText::new("needle").strong());
-            ui.label(RichText::new("finger").strong());
-            ui.end_row();
-            let row = |ui: &mut egui::Ui, name: &str, a: &mut f64, b: &mut f64, lo: f64| {
-                ui.label(name);
-                ui.add(mm_value(a, lo, 100.0));
-                ui.add(mm_value(b, lo, 100.0));
-                ui.end_row();
-            };
-            row(
-                ui,
-                "λ decay length",
-                &mut m.needle_lambda_mm,
-                &mut m.finger_lambda_mm,
-                0.1,
-            );
-            row(
-                ui,
-                "a contact radius",
-                &mut m.needle_contact_radius_mm,
-                &mut m.finger_contact_radius_mm,
-                0.01,
-            );
-            row(
-                ui,
-                "R cut-off radius",
-                &mut m.needle_radius_mm,
-                &mut m.finger_radius_mm,
-                1.0,
-            );
+    let names: Vec<String> = m
+        .available
+        .iter()
+        .map(|a| format!("{} ({})", a.set, model_name(a)))
+        .collect();
+    for (label, chosen) in [("needle", &mut m.needle), ("finger", &mut m.finger)] {
+        ui.horizontal(|ui| {
+            let caption = ui.label(format!("{label} set"));
+            egui::ComboBox::from_id_salt(label)
+                .selected_text(names.get(*chosen).cloned().unwrap_or_default())
+                .show_ui(ui, |ui| {
+                    for (i, name) in names.iter().enumerate() {
+                        ui.selectable_value(chosen, i, name);
+                    }
+                })
+                .response
+                .labelled_by(caption.id);
         });
-    match state.model.to_mechanics() {
-        Ok(mech) => {
-            let k = mech.needle_stiffness_n_per_mm();
-            ui.label(format!(
-                "skin stiffness: needle {:.3} N/mm, finger {:.3} N/mm (E/L0 = {} N/mm³)",
-                k,
-                mech.finger_stiffness_n_per_mm(),
-                state.model.foundation_n_per_mm3
-            ));
-        }
-        Err(e) => {
-            ui.colored_label(Color32::from_rgb(230, 80, 60), e);
+        if let Some(set) = m.available.get(*chosen) {
+            ui.label(describe_set(set));
+            ui.small(&set.source);
         }
     }
-    let changed = state.model != state.applied;
+    if !m.mapping.is_empty() {
+        ui.label(format!("forces {}", m.mapping));
+    }
+    let changed = !state.model.same_sets(&state.applied);
     ui.horizontal(|ui| {
         if ui
             .add_enabled(changed, egui::Button::new("Apply"))
@@ -310,7 +318,8 @@ pub fn model_section(ui: &mut egui::Ui, state: &mut PanelState, actions: &mut Ve
             .add_enabled(changed, egui::Button::new("Revert"))
             .clicked()
         {
-            state.model = state.applied;
+            state.model.needle = state.applied.needle;
+            state.model.finger = state.applied.finger;
             state.model_error = None;
         }
         if changed {
@@ -320,7 +329,7 @@ pub fn model_section(ui: &mut egui::Ui, state: &mut PanelState, actions: &mut Ve
     if let Some(e) = &state.model_error {
         ui.colored_label(Color32::from_rgb(230, 80, 60), e);
     }
-    ui.small("Apply restarts the session: the needle's stiffness and the drawn dent come from the same profile.");
+    ui.small("Apply restarts the session: each tool's force and drawn dent come from one set.");
 }
 
 fn mm_value(v: &mut f64, lo: f64, hi: f64) -> egui::DragValue<'_> {
@@ -329,6 +338,14 @@ fn mm_value(v: &mut f64, lo: f64, hi: f64) -> egui::DragValue<'_> {
         .speed(0.01 * (hi - lo).max(1.0) / 10.0)
         .max_decimals(3)
         .suffix(" mm")
+}
+
+/// `"C-LEM"` or `"continuum"`.
+fn model_name(m: &ToolMaterial) -> &'static str {
+    match m.profile {
+        AnyProfile::Clem(_) => "C-LEM",
+        AnyProfile::Continuum(_) => "continuum",
+    }
 }
 
 /// Skin opacity, stereo mode and rig, tissue visibility, camera reset.
@@ -429,8 +446,13 @@ pub fn metrics_section(ui: &mut egui::Ui, r: &Readout, actions: &mut Vec<PanelAc
             );
             row(
                 ui,
-                "force",
+                "rendered force",
                 format!("{:.2} N (axial {:+.2} N)", r.force_n, r.axial_n),
+            );
+            row(
+                ui,
+                "tissue force",
+                format!("{:+.2} N along the axis", r.tissue_force_n),
             );
             if let Some(t) = m.time_to_flashback_s() {
                 row(ui, "time to flashback", format!("{t:.1} s"));
@@ -510,6 +532,40 @@ pub fn device_badge(ui: &mut egui::Ui, status: &DeviceStatus) -> egui::Response 
             )
         })
         .inner
+}
+
+/// The forces the readout shows, `(force_n, axial_n, tissue_force_n)` (see [`Readout`]): the
+/// magnitude of what the device is commanded (`commanded_n`, from the servo's latest state)
+/// and, from the newest row of the force trace, the rendered and the tissue's force along the
+/// tool's axis (zero before the first row).
+pub fn shown_forces(commanded_n: DVec3, felt: Option<&TraceRow>) -> (f64, f64, f64) {
+    (
+        commanded_n.length(),
+        felt.map_or(0.0, |r| r.rendered_force_n),
+        felt.map_or(0.0, |r| r.force_n),
+    )
+}
+
+/// The HUD's two lines over the 3D view: the tool and its state, the hand's press, the force
+/// the device renders (`r.force_n`, after the mapping and the safety: what the trainee feels),
+/// the stereo mode and the frame rate; then the controls.
+pub fn hud_text(r: &Readout, hand_mm: f64, stereo: &str, fps: f64) -> String {
+    let mode = match r.mode {
+        ToolMode::Needle => "needle",
+        ToolMode::Palpate => "finger (palpation)",
+    };
+    let state = if r.inserted {
+        format!("inserted {:.1} mm", r.depth_mm)
+    } else if r.in_contact {
+        format!("pressing {:.1} mm", r.depth_mm.max(0.0))
+    } else {
+        "hovering".to_owned()
+    };
+    format!(
+        "{mode} · {state} · hand {hand_mm:.1} mm · {:.1} N · {stereo} · {fps:.1} fps ({:.0} ms CPU)\n\
+         hover: aim · left-drag down / Shift+wheel / Down, Up: press · P: needle/finger · W: withdraw · right-drag / Left, Right: orbit · R: reset view",
+        r.force_n, r.frame_ms
+    )
 }
 
 /// A person's words for an outcome.

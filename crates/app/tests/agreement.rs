@@ -10,8 +10,8 @@ use clem_app::device::{DeviceChoice, open_device};
 use clem_app::loading::{PreparedScene, prepare};
 use clem_app::panels::StereoSettings;
 use clem_app::view3d::{add_scene, apply_snapshot, frame_desc};
-use clem_haptics::{BUTTON_2, Servo, ServoConfig, VirtualTarget};
-use clem_model::Profile;
+use clem_haptics::{BUTTON_2, DeviceModel, Servo, ServoConfig, VirtualTarget};
+use clem_model::{AnyProfile, Profile};
 use clem_render::{Camera, OffscreenRenderer};
 use clem_sim::needle::orientation_for;
 use clem_sim::{Session, SessionConfig, Snapshot, ToolMode, session_field};
@@ -34,7 +34,13 @@ fn prepared() -> PreparedScene {
 fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> Snapshot {
     let into = -p.start_normal;
     let outside = p.start_mm - 5.0 * into;
-    let mut opened = open_device(&DeviceChoice::Virtual, outside, p.start_mm).unwrap();
+    let mut opened = open_device(
+        &DeviceChoice::Virtual,
+        DeviceModel::Touch,
+        outside,
+        p.start_mm,
+    )
+    .unwrap();
     let session = Session::new(&p.scene, p.config.clone()).unwrap();
     let (field, mut view) = session_field(session, None);
     let handle = Servo::spawn(opened.device, field, ServoConfig::default()).unwrap();
@@ -94,7 +100,7 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     )
     .unwrap()
     .expect("the dent changes vertices");
-    let profile = p.config.skin.needle;
+    let profile = p.config.skin.needle.profile;
     let drawn = p.skin_view.positions();
     let mut moved = 0;
     for (i, (r0, r1)) in rest.iter().zip(drawn).enumerate() {
@@ -122,7 +128,7 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     );
     println!("{moved} vertices moved, {uploaded:?} of {}", drawn.len());
     // The force felt: the same profile's stiffness times the same dent, along the needle.
-    let k = p.config.skin.needle_stiffness_n_per_mm();
+    let k = p.config.skin.needle.stiffness_n_per_mm;
     let axial_depth = dent.dot(s.direction);
     let expected = -k * axial_depth;
     assert!(
@@ -159,7 +165,10 @@ fn under_a_fingertip_the_skin_follows_the_tip_and_the_pixels_change_there() {
         &s,
     )
     .unwrap();
-    let a = p.config.skin.finger.contact_radius_mm();
+    let AnyProfile::Continuum(finger) = p.config.skin.finger.profile else {
+        panic!("the shipped finger set is a continuum profile");
+    };
+    let a = finger.contact_radius_mm();
     let mut under = 0;
     for (r0, r1) in rest.iter().zip(p.skin_view.positions()) {
         if (*r0 - contact).length() < a {

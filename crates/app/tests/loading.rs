@@ -50,7 +50,11 @@ fn a_ct_becomes_a_scene_with_progress() {
     };
     let source = SceneSource::Ct(ct);
     assert!(source.describe().contains("CT"));
-    let (steps, result) = wait(Loader::start(source, || {}));
+    let (steps, result) = wait(Loader::start(
+        source,
+        SessionConfig::shipped().unwrap(),
+        || {},
+    ));
     let prepared = result.unwrap();
     println!("steps: {steps:?}");
     assert!(
@@ -67,7 +71,11 @@ fn a_ct_becomes_a_scene_with_progress() {
 #[test]
 fn a_missing_ct_fails_with_its_path() {
     let source = SceneSource::Ct(PathBuf::from("/nonexistent/ct.nii.gz"));
-    let (_, result) = wait(Loader::start(source, || {}));
+    let (_, result) = wait(Loader::start(
+        source,
+        SessionConfig::shipped().unwrap(),
+        || {},
+    ));
     let e = result.unwrap_err();
     assert!(e.contains("/nonexistent/ct.nii.gz"), "{e}");
 }

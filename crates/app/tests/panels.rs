@@ -5,15 +5,16 @@
 use clem_anatomy::TissueRole;
 use clem_app::egui;
 use clem_app::panels::{
-    self, PanelAction, PanelState, Readout, TissueToggle, controls_help, device_badge,
+    self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle, controls_help, device_badge,
     loading_screen, metrics_section, model_section, outcome_banner, view_section,
 };
-use clem_app::plot::{ForcePlot, ForceSample};
+use clem_app::plot::ForcePlot;
 use clem_app::{DeviceMonitor, DeviceStatus};
 use clem_haptics::{
     DeviceErrorKind, SafetyInputs, SafetyMode, SafetyStatus, ServoState, ServoStats,
 };
-use clem_sim::{Metrics, Outcome, SessionConfig, ToolMode};
+use clem_model::ClemProfile;
+use clem_sim::{Metrics, Outcome, SessionConfig, ToolMaterial, ToolMode, TraceEvent, TraceRow};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
@@ -43,7 +44,8 @@ fn inserted_readout() -> Readout {
         mode: ToolMode::Needle,
         depth_mm: 18.4,
         force_n: 0.61,
-        axial_n: -0.58,
+        axial_n: 0.58,
+        tissue_force_n: 0.58,
         inserted: true,
         in_contact: false,
         tip_tissue: Some(TissueRole::Muscle),
@@ -81,22 +83,30 @@ fn state() -> PanelState {
     s
 }
 
-/// Tenting to the 2 N puncture at about 6 mm, then friction and cutting.
+/// The servo's record of an insertion at 5 mm/s, one row per 1 kHz tick: the skin tents to
+/// its 2 N puncture at about 6 mm, then friction and cutting.
 fn tenting_plot() -> ForcePlot {
-    let mut p = ForcePlot::new(5.0);
-    for i in 0..200 {
-        let t = f64::from(i) * 0.02;
-        let depth = 0.1 * f64::from(i);
+    let mut p = ForcePlot::new();
+    for k in 0..4000u32 {
+        let depth = 0.005 * f64::from(k);
         let force = if depth < 5.9 {
             0.34 * depth
         } else {
             0.3 + 0.02 * (depth - 5.9)
         };
-        p.push(ForceSample {
-            time_s: t,
+        let event = match k {
+            0 => Some(TraceEvent::SkinContact),
+            1180 => Some(TraceEvent::Puncture(TissueRole::Skin)),
+            _ => None,
+        };
+        p.push(&TraceRow {
+            time_s: f64::from(k) * 1e-3,
+            tool: Some(ToolMode::Needle),
             depth_mm: depth,
             force_n: force,
-            mode: ToolMode::Needle,
+            rendered_force_n: force,
+            tissue: (depth >= 5.9).then_some(TissueRole::Fat),
+            events: [event, None],
         });
     }
     p
@@ -119,7 +129,7 @@ fn metrics_section_snapshot_and_buttons() {
     let readout = inserted_readout();
     let mut actions = Vec::new();
     let mut harness = Harness::builder()
-        .with_size(egui::vec2(360.0, 420.0))
+        .with_size(egui::vec2(360.0, 450.0))
         .build_ui(|ui| metrics_section(ui, &readout, &mut actions));
     harness.run();
     harness.snapshot("metrics_section");
@@ -154,11 +164,28 @@ fn model_section_snapshot() {
 #[test]
 fn model_section_changed_snapshot_and_apply() {
     let mut state = state();
-    state.model.needle_lambda_mm = 8.0;
+    // A C-LEM set from a parameter file on offer beside the shipped ones: choosing it for the
+    // needle changes both the dent's model and the force per depth.
+    let clem = ToolMaterial::new(
+        "needle-clem",
+        "params.toml (a C-LEM fit)",
+        ClemProfile::new(0.0198, 0.136, -0.712, 15.0)
+            .unwrap()
+            .into(),
+        0.3,
+    )
+    .unwrap();
+    let shipped = state.model.to_mechanics().unwrap();
+    state.model = ModelChoice::new(&shipped, std::slice::from_ref(&clem));
+    state.model.mapping =
+        "on Geomagic Touch (nominal): needle forces × 1.00, finger × 0.46 of the tissue's"
+            .to_owned();
+    state.applied = state.model.clone();
+    state.model.needle = 2;
     let mut actions = Vec::new();
     {
         let mut harness = Harness::builder()
-            .with_size(egui::vec2(380.0, 220.0))
+            .with_size(egui::vec2(380.0, 260.0))
             .build_ui(|ui| model_section(ui, &mut state, &mut actions));
         harness.run();
         harness.snapshot("model_section_changed");
@@ -166,12 +193,11 @@ fn model_section_changed_snapshot_and_apply() {
         harness.run();
     }
     assert_eq!(actions, vec![PanelAction::ApplyModel]);
-    // The edited parameters make valid mechanics with a stiffer needle dent (larger λ).
-    let before = state.applied.to_mechanics().unwrap();
-    let after = state.model.to_mechanics().unwrap();
-    assert!(after.needle_stiffness_n_per_mm() > before.needle_stiffness_n_per_mm());
-    // An impossible profile is refused with a reason.
-    state.model.needle_contact_radius_mm = 0.0;
+    let chosen = state.model.to_mechanics().unwrap();
+    assert_eq!(chosen.needle, clem);
+    assert_eq!(chosen.finger, shipped.finger);
+    // A choice outside the sets on offer is refused with a reason.
+    state.model.needle = 7;
     assert!(state.model.to_mechanics().is_err());
 }
 
@@ -263,12 +289,97 @@ fn no_banner_while_in_progress() {
 
 #[test]
 fn force_plot_snapshot() {
-    let plot = tenting_plot();
-    let mut harness = Harness::builder()
-        .with_size(egui::vec2(360.0, 170.0))
-        .build_ui(|ui| plot.show(ui, 160.0));
-    harness.run();
-    harness.snapshot("force_plot");
+    let mut plot = tenting_plot();
+    {
+        let mut harness = Harness::builder()
+            .with_size(egui::vec2(360.0, 200.0))
+            .build_ui(|ui| plot.show(ui, 160.0));
+        harness.run();
+        harness.snapshot("force_plot");
+        // The toggle shows the tissue's force instead of the rendered one.
+        harness
+            .get_by_label("tissue force (before the device's limits)")
+            .click();
+        harness.run();
+    }
+    assert!(plot.show_tissue);
+}
+
+/// The HUD's first line for a readout.
+fn hud_line(r: &Readout) -> String {
+    panels::hud_text(r, 4.0, "mono", 60.0)
+        .lines()
+        .next()
+        .unwrap()
+        .to_owned()
+}
+
+#[test]
+fn the_hud_shows_the_force_the_device_renders() {
+    use clem_anatomy::scene::landmark;
+    use clem_haptics::{
+        BUTTON_2, HapticDevice as _, ServoConfig, ServoCore, TargetSource, VirtualClock,
+        VirtualDevice, VirtualDeviceConfig, VirtualTarget,
+    };
+    // The fingertip pressed 10 mm into the skin at the insertion site, on the virtual Touch
+    // through the servo: the skin asks for more than the device renders (its clamp, the
+    // haptic mapping).
+    let scene = clem_anatomy::builtin_scene(None).unwrap().0;
+    let site = scene.landmark(landmark::INSERTION_SITE).unwrap();
+    let aim = scene.landmark(landmark::VEIN_TARGET).unwrap();
+    let into = (aim - site).normalize();
+    let session = clem_sim::Session::new(&scene, SessionConfig::shipped().unwrap()).unwrap();
+    let (mut field, mut view) = clem_sim::session_field(session, None);
+    let (facts, mut tracer) = clem_sim::trace_channel();
+    field.trace_to(facts);
+    let start = site - 5.0 * into;
+    let mut device = VirtualDevice::new(
+        VirtualDeviceConfig {
+            clock: VirtualClock::Stepped { dt_s: 1e-3 },
+            initial_position_mm: start,
+            ..VirtualDeviceConfig::default()
+        },
+        TargetSource::ScriptedPoses(Box::new(move |t| VirtualTarget {
+            position_mm: start + into * (15.0 * t.min(1.0)),
+            orientation: clem_sim::needle::orientation_for(into),
+            buttons: BUTTON_2,
+        })),
+    );
+    let mut core = ServoCore::new(&ServoConfig::default(), &device.capabilities());
+    let mut plot = ForcePlot::new();
+    let mut state = ServoState::default();
+    for k in 0..1500u32 {
+        state = core.tick(&mut device, &mut field, f64::from(k) * 1e-3, false);
+        plot.push(&tracer.row(&state));
+    }
+    let row = *plot.latest().unwrap();
+    assert_eq!(row.tool, Some(ToolMode::Palpate));
+    assert!(
+        row.force_n > row.rendered_force_n + 0.5,
+        "tissue {} N, rendered {} N",
+        row.force_n,
+        row.rendered_force_n
+    );
+    let (force_n, axial_n, tissue_force_n) = panels::shown_forces(state.force_n, Some(&row));
+    let snapshot = view.latest();
+    let readout = Readout {
+        mode: snapshot.mode,
+        depth_mm: snapshot.depth_mm,
+        in_contact: snapshot.skin_contact.is_some(),
+        force_n,
+        axial_n,
+        tissue_force_n,
+        ..Readout::default()
+    };
+    let line = hud_line(&readout);
+    let rendered = format!("{:.1} N", state.force_n.length());
+    let tissue = format!("{:.1} N", snapshot.force_n.length());
+    assert_ne!(rendered, tissue);
+    assert!(line.contains(&rendered), "{line}");
+    assert!(!line.contains(&tissue), "{line}");
+    assert!(line.starts_with("finger (palpation) · pressing"), "{line}");
+    assert!((axial_n - row.rendered_force_n).abs() < 1e-12);
+    assert!((tissue_force_n - row.force_n).abs() < 1e-12);
 }
 
 #[test]

@@ -570,7 +570,7 @@ fn render_figures(scene: &clem_anatomy::Scene, f: &mut RenderFigures, quick: boo
     if let Some((handle, tissue)) = skin {
         let mechanics = clem_sim::SkinMechanics::shipped()?;
         let normals = VertexNormals::new(&tissue.mesh);
-        let mut deformer = Deformer::new(tissue.mesh.positions(), mechanics.finger)?;
+        let mut deformer = Deformer::new(tissue.mesh.positions(), mechanics.finger.profile)?;
         let centre = (lo + hi) / 2.0;
         let caster = clem_geom::RayCaster::new(&tissue.mesh)?;
         let mut times = Vec::new();

@@ -3,7 +3,8 @@
 use crate::parse;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use clem_io::{ParamModel, ParamSet, read_params};
+use clem_app::material::profile_of_set;
+use clem_io::read_params;
 use clem_model::{AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, Profile};
 use std::path::PathBuf;
 
@@ -102,18 +103,6 @@ impl ModelArgs {
             Some(ModelKind::Continuum) => "continuum",
         }
     }
-}
-
-/// The validated profile of a saved parameter set (`radius_mm` overrides the set's radius).
-pub fn profile_of_set(set: &ParamSet, radius_mm: Option<f64>) -> Result<AnyProfile> {
-    let radius = radius_mm.unwrap_or(set.radius_mm);
-    Ok(match set.model {
-        ParamModel::Clem { alpha, c1, c2 } => ClemProfile::new(alpha, c1, c2, radius)?.into(),
-        ParamModel::Continuum {
-            lambda_mm,
-            contact_radius_mm,
-        } => ContinuumProfile::new(lambda_mm, contact_radius_mm, radius)?.into(),
-    })
 }
 
 /// A note for stderr when the C-LEM surface jumps noticeably at r = R.

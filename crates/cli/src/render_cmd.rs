@@ -160,7 +160,7 @@ fn press_skin(scene: &Scene, contact: DVec3, depth_mm: f64) -> Result<Press> {
     let normal = skin.mesh.triangle_normal(near.triangle);
     let pressed = near.point - normal * depth_mm;
     let mechanics = SkinMechanics::shipped()?;
-    let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger)?;
+    let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger.profile)?;
     deformer.apply(near.point, pressed);
     Ok(Press {
         normals: VertexNormals::new(&skin.mesh),

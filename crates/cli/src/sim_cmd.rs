@@ -3,6 +3,8 @@
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use clem_anatomy::{Scene, builtin_scene, default_cache_root, read_scene};
+use clem_app::material::{MaterialChoice, choose_materials};
+use clem_haptics::{DeviceModel, VirtualDeviceConfig};
 use clem_sim::script::MAX_DURATION_S;
 use clem_sim::{
     HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_driven, run_headless,
@@ -54,15 +56,63 @@ pub struct SimArgs {
         allow_hyphen_values = true
     )]
     pub max_duration_s: Option<f64>,
+    /// Run the --script on a simulated clock (exact 1 ms servo ticks, the skin updated every
+    /// 1/60 s of simulated time) as fast as the CPU allows: the same session and log, without
+    /// the servo's timing figures.
+    #[arg(long, requires = "script")]
+    pub fast: bool,
     /// Write the session log (session.jsonl) and the result (result.json) here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Write the force trace of a --headless run here (CSV, one row per servo tick:
+    /// time_s,tool,depth_mm,force_n,rendered_force_n,tissue,event; see docs/trace.md).
+    #[arg(long, requires = "headless", value_name = "FILE.csv")]
+    pub trace: Option<PathBuf>,
+    /// Draw the --trace as force against depth to this PNG (needs --trace: the picture is of
+    /// the file written).
+    #[arg(long, requires = "trace", value_name = "FILE.png")]
+    pub plot: Option<PathBuf>,
     /// Replay a session log and print its metrics (recomputed from the recorded tool states).
     #[arg(long, conflicts_with_all = ["headless", "script"])]
     pub replay: Option<PathBuf>,
+    /// The skin's parameter sets (a file written by `clem fit --save`; each set needs
+    /// `stiffness_n_per_mm`): the needle's and the finger's come from here, a set the file
+    /// lacks from the shipped params/default.toml.
+    #[arg(long, value_name = "FILE.toml")]
+    pub params: Option<PathBuf>,
+    /// The set of --params for the needle.
+    #[arg(long, requires = "params", default_value = clem_app::material::NEEDLE_SET)]
+    pub needle_set: String,
+    /// The set of --params for the fingertip.
+    #[arg(long, requires = "params", default_value = clem_app::material::FINGER_SET)]
+    pub finger_set: String,
+    /// The limits of the virtual device: touch (Geomagic Touch), falcon (Novint Falcon),
+    /// inverse3 (Haply Inverse3), ideal (none: forces as the tissue makes them). A real
+    /// --device reports its own.
+    #[arg(long, value_name = "MODEL", default_value = "touch", value_parser = parse_device_model)]
+    pub device_model: DeviceModel,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--device-model` by name.
+fn parse_device_model(name: &str) -> Result<DeviceModel, String> {
+    DeviceModel::from_name(name).ok_or_else(|| {
+        let names: Vec<&str> = DeviceModel::ALL.iter().map(|m| m.name()).collect();
+        format!("expected one of {}", names.join(", "))
+    })
+}
+
+/// The skin's sets (shipped, or --params's) and the session configuration they make, for the
+/// virtual device of --device-model (a real device's own limits replace it when it runs).
+fn session_config(args: &SimArgs) -> Result<(SessionConfig, MaterialChoice)> {
+    let materials = choose_materials(args.params.as_deref(), &args.needle_set, &args.finger_set)?;
+    let config = SessionConfig {
+        device: VirtualDeviceConfig::for_model(args.device_model).capabilities,
+        ..SessionConfig::with_skin(materials.mechanics.clone())
+    };
+    Ok((config, materials))
 }
 
 impl SimArgs {
@@ -78,8 +128,15 @@ impl SimArgs {
             duration_s: None,
             script: None,
             max_duration_s: None,
+            fast: false,
             out: None,
+            trace: None,
+            plot: None,
             replay: None,
+            params: None,
+            needle_set: clem_app::material::NEEDLE_SET.to_owned(),
+            finger_set: clem_app::material::FINGER_SET.to_owned(),
+            device_model: DeviceModel::Touch,
             json: false,
         }
     }
@@ -127,19 +184,30 @@ pub fn run(args: &SimArgs) -> Result<()> {
              for a run a driver moves)"
         );
     };
-    let script_path = &crate::paths::input_file(script_path, "--script", "script file (TOML)", None)?;
+    let script_path =
+        &crate::paths::input_file(script_path, "--script", "script file (TOML)", None)?;
     let text = std::fs::read_to_string(script_path)
         .with_context(|| format!("cannot read {}", script_path.display()))?;
     let script = Script::parse(&text).with_context(|| script_path.display().to_string())?;
     let (scene, label) = load_scene(args.scene.as_deref())?;
     // Checked before anything starts, so a bad script is one clear line.
-    script
+    let planned_s = script
         .plan(&scene)
-        .and_then(|plan| plan.check_duration(max_duration_s))
+        .and_then(|plan| {
+            plan.check_duration(max_duration_s)
+                .map(|()| plan.duration_s())
+        })
         .with_context(|| script_path.display().to_string())?;
     let options = headless_options(args, label, max_duration_s)?;
-    let result = run_headless(&scene, &script, SessionConfig::shipped()?, &options)?;
-    report(args, &result, None)
+    let (config, materials) = session_config(args)?;
+    let result = if args.fast {
+        clem_sim::run_simulated(&scene, &script, config, &options)?
+    } else {
+        crate::progress::while_running("clem sim", planned_s, || {
+            run_headless(&scene, &script, config, &options)
+        })?
+    };
+    report(args, &result, &materials, None)
 }
 
 /// `clem sim --headless --device D --duration-s S`: the servo on a real device (in the
@@ -183,8 +251,16 @@ fn run_driven_cli(
         .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
         .context("the scene has no insertion_site landmark to place the device in front of")?;
     let origin = skin_point - clem_app::device::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
+    if args.device_model != DeviceModel::Touch {
+        bail!(
+            "--device-model {} sets the virtual device's limits; --device {} reports its own: \
+             leave --device-model out",
+            args.device_model.name(),
+            args.device
+        );
+    }
     let options = headless_options(args, label, max_duration_s)?;
-    let config = SessionConfig::shipped()?;
+    let (config, materials) = session_config(args)?;
     let (result, counters) = match device {
         clem_app::DeviceChoice::Udp(addr) => {
             let udp =
@@ -199,19 +275,29 @@ fn run_driven_cli(
             let counters = udp.counters();
             let mapped = clem_app::device::SceneMappedDevice::front_view(udp, origin);
             (
-                run_driven(&scene, mapped, config, &options, duration_s)?,
+                crate::progress::while_running("clem sim", duration_s, || {
+                    run_driven(&scene, mapped, config, &options, duration_s)
+                })?,
                 Some(counters),
             )
         }
         other => {
-            let opened = clem_app::device::open_device(other, origin, skin_point)?;
+            let opened =
+                clem_app::device::open_device(other, args.device_model, origin, skin_point)?;
             (
-                run_driven(&scene, opened.device, config, &options, duration_s)?,
+                crate::progress::while_running("clem sim", duration_s, || {
+                    run_driven(&scene, opened.device, config, &options, duration_s)
+                })?,
                 None,
             )
         }
     };
-    report(args, &result, counters.map(|c| c.get().peers_rejected))
+    report(
+        args,
+        &result,
+        &materials,
+        counters.map(|c| c.get().peers_rejected),
+    )
 }
 
 /// The options of a headless run: the log in `--out` (created here), the scene's label, the
@@ -220,8 +306,14 @@ fn headless_options(args: &SimArgs, label: String, max_duration_s: f64) -> Resul
     if let Some(out) = &args.out {
         std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     }
+    if let Some(plot) = &args.plot {
+        // A plot that cannot be written is refused before the run.
+        crate::plot::png_folder(plot)?;
+    }
     Ok(HeadlessOptions {
+        device: VirtualDeviceConfig::for_model(args.device_model),
         log: args.out.as_ref().map(|o| o.join("session.jsonl")),
+        trace: args.trace.clone(),
         scene_label: label,
         max_duration_s,
         ..HeadlessOptions::default()
@@ -229,8 +321,24 @@ fn headless_options(args: &SimArgs, label: String, max_duration_s: f64) -> Resul
 }
 
 /// Writes result.json (with --out) and prints the result as JSON or text.
-fn report(args: &SimArgs, result: &RunResult, peers_rejected: Option<u64>) -> Result<()> {
+fn report(
+    args: &SimArgs,
+    result: &RunResult,
+    materials: &MaterialChoice,
+    peers_rejected: Option<u64>,
+) -> Result<()> {
+    if let (Some(plot), Some(trace)) = (&args.plot, &result.trace) {
+        crate::trace_plot::plot_trace(&trace.path, plot)?;
+    }
     let mut json = result_json(result);
+    // A simulated clock has no servo timing to report.
+    json["clock"] = serde_json::json!(if args.fast { "simulated" } else { "realtime" });
+    if args.fast
+        && let Some(fields) = json.as_object_mut()
+    {
+        fields.remove("servo");
+    }
+    json["params"] = params_json(args, materials);
     if let Some(n) = peers_rejected {
         json["safety"]["peers_rejected"] = serde_json::json!(n);
     }
@@ -242,9 +350,40 @@ fn report(args: &SimArgs, result: &RunResult, peers_rejected: Option<u64>) -> Re
     if args.json {
         outln!("{json}")?;
     } else {
-        print_human(result)?;
+        print_human(result, args.fast)?;
+        let m = &materials.mechanics;
+        outln!(
+            "skin: needle set '{}' ({:.3} N/mm), finger set '{}' ({:.3} N/mm); forces {}",
+            m.needle.set,
+            m.needle.stiffness_n_per_mm,
+            m.finger.set,
+            m.finger.stiffness_n_per_mm,
+            result.mapping.describe()
+        )?;
     }
     Ok(())
+}
+
+/// Which parameter sets the run used: `file` (or null), and per tool the set's name, whether
+/// it came from the file (else the shipped one), its model, stiffness and source.
+fn params_json(args: &SimArgs, materials: &MaterialChoice) -> serde_json::Value {
+    let set = |m: &clem_sim::ToolMaterial, from_file: bool| {
+        serde_json::json!({
+            "set": m.set,
+            "from": if from_file { "file" } else { "shipped" },
+            "model": match m.profile {
+                clem_model::AnyProfile::Clem(_) => "clem",
+                clem_model::AnyProfile::Continuum(_) => "continuum",
+            },
+            "stiffness_n_per_mm": m.stiffness_n_per_mm,
+            "source": m.source,
+        })
+    };
+    serde_json::json!({
+        "file": args.params.as_ref().map(|p| p.display().to_string()),
+        "needle": set(&materials.mechanics.needle, materials.from_file.0),
+        "finger": set(&materials.mechanics.finger, materials.from_file.1),
+    })
 }
 
 /// `--device` as the trainer reads it.
@@ -288,10 +427,13 @@ pub fn run_window(args: &SimArgs) -> Result<()> {
     if !(0.0..=1.0).contains(&skin_opacity) {
         bail!("--skin-opacity {skin_opacity}: must be within 0 to 1");
     }
+    let materials = choose_materials(args.params.as_deref(), &args.needle_set, &args.finger_set)?;
     clem_app::run_trainer(clem_app::TrainerOptions {
         scene: args.scene.clone(),
         ct: args.ct.clone(),
         device,
+        device_model: args.device_model,
+        materials: Some(materials),
         stereo,
         skin_opacity,
         ..clem_app::TrainerOptions::default()
@@ -326,14 +468,29 @@ fn result_json(r: &RunResult) -> serde_json::Value {
         "non_finite_forces": safety.non_finite_forces,
         "peers_rejected": 0,
     });
+    let mapping = &r.mapping;
+    json["mapping"] = serde_json::json!({
+        "device": mapping.device,
+        "needle_scale": mapping.needle_scale,
+        "finger_scale": mapping.finger_scale,
+        "knee_depth_mm": mapping.knee_depth_mm,
+        "finger_bone_stiffness_n_per_mm": mapping.finger_bone_stiffness_n_per_mm,
+        "needle_bone_stiffness_n_per_mm": mapping.needle_bone_stiffness_n_per_mm,
+        "description": mapping.describe(),
+    });
     json["frames"] = serde_json::json!(r.frames);
     json["deform_p50_us"] = serde_json::json!(r.deform_p50_us);
     json["dropped_records"] = serde_json::json!(r.dropped_records);
     json["log"] = serde_json::json!(r.log.as_ref().map(|p| p.display().to_string()));
+    json["trace"] = serde_json::json!(r.trace.as_ref().map(|t| serde_json::json!({
+        "path": t.path.display().to_string(),
+        "rows": t.rows,
+        "missing_facts": t.missing_facts,
+    })));
     json
 }
 
-fn print_human(r: &RunResult) -> Result<()> {
+fn print_human(r: &RunResult, simulated: bool) -> Result<()> {
     let m = &r.metrics;
     outln!("outcome: {}  (score {:.0})", m.outcome().name(), m.score())?;
     outln!(
@@ -352,10 +509,20 @@ fn print_human(r: &RunResult) -> Result<()> {
     if let (Some(a), Some(n)) = (m.angle_to_skin_deg, m.angle_to_notch_deg) {
         outln!("needle {a:.0}° to the skin, {n:.0}° from the direction to the sternal notch")?;
     }
-    outln!(
-        "servo {:.1} Hz, period error p99 {:.1} µs, {} overruns, tick compute p99 {:.1} µs",
-        r.servo.rate_hz, r.servo.period_error_p99_us, r.servo.overruns, r.servo.compute_p99_us
-    )?;
+    if simulated {
+        outln!(
+            "clock: simulated, {} ticks of 1 ms as fast as the CPU allows (no servo timing)",
+            r.servo.ticks
+        )?;
+    } else {
+        outln!(
+            "servo {:.1} Hz, period error p99 {:.1} µs, {} overruns, tick compute p99 {:.1} µs",
+            r.servo.rate_hz,
+            r.servo.period_error_p99_us,
+            r.servo.overruns,
+            r.servo.compute_p99_us
+        )?;
+    }
     let causes: Vec<String> = r
         .safety
         .trips
@@ -376,6 +543,9 @@ fn print_human(r: &RunResult) -> Result<()> {
     if let Some(log) = &r.log {
         outln!("log: {}", log.display())?;
     }
+    if let Some(t) = &r.trace {
+        outln!("trace: {} ({} rows)", t.path.display(), t.rows)?;
+    }
     Ok(())
 }
 
@@ -388,8 +558,8 @@ fn run_replay(args: &SimArgs, path: &Path) -> Result<()> {
         (None, dir) => Some(PathBuf::from(dir)),
     };
     let (scene, _) = load_scene(scene_dir.as_deref())?;
-    let metrics = replay(&scene, &log, SessionConfig::shipped()?)
-        .with_context(|| path.display().to_string())?;
+    let (config, _) = session_config(args)?;
+    let metrics = replay(&scene, &log, config).with_context(|| path.display().to_string())?;
     let mut json = metrics.to_json();
     let recomputed = metrics.to_json();
     // The summary keys whose recomputed value differs from the recorded one (`None`: the log

@@ -23,7 +23,9 @@ fn default_sets_are_one_material_for_shape_and_force() {
         let (_, set) = file.set(Some(name)).unwrap();
         assert_eq!(set.indenter, name);
         let material = set.material.expect("the set records its material");
-        let stiffness = set.stiffness_n_per_mm.expect("the set carries its stiffness");
+        let stiffness = set
+            .stiffness_n_per_mm
+            .expect("the set carries its stiffness");
         // The force: the discrete LEM's reaction per mm of depth for the recorded material.
         let run = clem(&[
             "lem",

@@ -18,7 +18,7 @@
 
 use glam::{DQuat, DVec3};
 
-use crate::device::{Capabilities, DeviceError, HapticDevice, ToolState};
+use crate::device::{Capabilities, DeviceError, DeviceModel, HapticDevice, ToolState};
 use crate::slot::{SlotReader, SlotWriter, slot};
 
 /// Mechanics of the simulated handle.
@@ -173,13 +173,31 @@ pub struct VirtualDeviceConfig {
     pub clock: VirtualClock,
 }
 
+impl VirtualDeviceConfig {
+    /// The virtual device with the force and stiffness limits of `model` (and an unbounded
+    /// workspace, see [`Self::capabilities`]); the handle's mechanics stay the Touch's.
+    pub fn for_model(model: DeviceModel) -> Self {
+        let limits = model.capabilities();
+        Self {
+            capabilities: Capabilities {
+                name: format!("virtual ({})", limits.name),
+                workspace_min_mm: DVec3::NEG_INFINITY,
+                workspace_max_mm: DVec3::INFINITY,
+                ..limits
+            },
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for VirtualDeviceConfig {
+    /// The Touch's limits (as [`Self::for_model`] with [`DeviceModel::Touch`]).
     fn default() -> Self {
         Self {
             handle: VirtualHandle::touch(),
             hand: HandModel::default(),
             capabilities: Capabilities {
-                name: "virtual (Touch-like)".to_string(),
+                name: "virtual (Geomagic Touch (nominal))".to_string(),
                 workspace_min_mm: DVec3::NEG_INFINITY,
                 workspace_max_mm: DVec3::INFINITY,
                 ..Capabilities::geomagic_touch()

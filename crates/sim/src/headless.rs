@@ -4,6 +4,7 @@
 
 use crate::SimError;
 use crate::field::session_field;
+use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
 use crate::record::{Header, LOG_VERSION, Log, Record, Recorder};
 use crate::script::{MAX_DURATION_S, Script};
@@ -20,7 +21,7 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 /// Room in the recorder's channel, records (about 65 s of ticks at 1 kHz).
-const RECORD_CHANNEL: usize = 1 << 16;
+pub(crate) const RECORD_CHANNEL: usize = 1 << 16;
 
 /// Room for the servo's per-tick states between two frames (about 4 s at 1 kHz; a frame
 /// drains them all).
@@ -83,6 +84,8 @@ pub struct RunResult {
     pub trace: Option<TraceSummary>,
     /// Whether the servo thread got the OS's real-time scheduling policy.
     pub realtime_priority: bool,
+    /// How the session's forces were rendered on the device.
+    pub mapping: HapticMapping,
 }
 
 /// The force trace a run wrote.
@@ -156,13 +159,19 @@ fn run_device<D: HapticDevice + 'static>(
     until_s: f64,
     stop_at_outcome: bool,
 ) -> Result<RunResult, SimError> {
-    let mechanics = config.skin;
+    // The forces are mapped for the device that renders them (its own limits).
+    let config = SessionConfig {
+        device: device.capabilities(),
+        ..config
+    };
+    let mechanics = config.skin.clone();
     let header = Header {
         version: LOG_VERSION,
         scene: options.scene_label.clone(),
         config: config_text(&config),
     };
     let session = Session::new(scene, config)?;
+    let mapping = session.mapping().clone();
     let mut skin = SkinView::new(&scene.skin()?.mesh, mechanics)?;
     let (records_tx, records_rx) = crossbeam_channel::bounded::<Record>(RECORD_CHANNEL);
     let (summary_tx, summary_rx) = crossbeam_channel::bounded(1);
@@ -272,12 +281,13 @@ fn run_device<D: HapticDevice + 'static>(
         log,
         trace,
         realtime_priority,
+        mapping,
     })
 }
 
 /// Writes the trace row of one servo tick, when a trace is written (after a failed write,
 /// nothing more is written).
-fn trace_tick(
+pub(crate) fn trace_tick(
     trace: &mut Option<(TraceFile, crate::trace::Tracer)>,
     state: &clem_haptics::ServoState,
 ) -> Result<(), SimError> {

@@ -19,12 +19,14 @@ mod error;
 pub mod field;
 pub mod headless;
 pub mod layers;
+pub mod mapping;
 pub mod metrics;
 pub mod needle;
 pub mod palpation;
 pub mod record;
 pub mod script;
 pub mod session;
+pub mod simulated;
 pub mod skin_view;
 pub mod tissue;
 pub mod trace;
@@ -34,10 +36,12 @@ pub use field::{SessionField, SessionView, session_field};
 pub use headless::{
     HeadlessOptions, RunResult, TraceSummary, config_text, replay, run_driven, run_headless,
 };
+pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};
 pub use record::{Header, Log, Recorder, read_log};
 pub use script::{Script, Trajectory};
-pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMode};
+pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMaterial, ToolMode};
+pub use simulated::run_simulated;
 pub use skin_view::SkinView;
 pub use tissue::{NeedleModel, NeedleTissue};
 pub use trace::{TRACE_HEADER, TraceEvent, TraceRow, Tracer, read_trace, trace_channel};

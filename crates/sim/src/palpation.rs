@@ -82,9 +82,8 @@ impl Palpation {
         let Some(plane) = ContactPlane::new(near.point, normal) else {
             return PalpationOutput::default();
         };
-        let bone_depth_mm = index
-            .bone_distance_mm(near.point, -normal, BONE_SEARCH_MM)
-            .map_or(f64::INFINITY, |d| (d - params.bone_padding_mm).max(0.0));
+        let bone_depth_mm =
+            layer_depth(index, params.bone_padding_mm, near.point, normal).unwrap_or(f64::INFINITY);
         let layer = bone_depth_mm.is_finite().then_some(StiffLayer {
             depth_mm: bone_depth_mm,
             stiffness_n_per_mm: params.bone_stiffness_n_per_mm,
@@ -105,4 +104,24 @@ impl Palpation {
             bone_depth_mm,
         }
     }
+}
+
+/// The depth of the stiff layer (the bone less `padding_mm`) under the skin point nearest
+/// `point_mm`, mm; `None` when there is no skin within [`NEAR_MM`] or no bone within
+/// [`BONE_SEARCH_MM`] under it.
+pub fn bone_layer_depth_mm(index: &TissueIndex, padding_mm: f64, point_mm: DVec3) -> Option<f64> {
+    let near = index.skin().nearest_point(point_mm, NEAR_MM)?;
+    layer_depth(
+        index,
+        padding_mm,
+        near.point,
+        index.skin_normal(near.triangle),
+    )
+}
+
+/// The stiff layer's depth under the skin point `skin_mm` of outward normal `normal`, mm.
+fn layer_depth(index: &TissueIndex, padding_mm: f64, skin_mm: DVec3, normal: DVec3) -> Option<f64> {
+    index
+        .bone_distance_mm(skin_mm, -normal, BONE_SEARCH_MM)
+        .map(|d| (d - padding_mm).max(0.0))
 }

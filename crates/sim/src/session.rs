@@ -4,74 +4,97 @@
 
 use crate::SimError;
 use crate::layers::TissueIndex;
+use crate::mapping::HapticMapping;
 use crate::metrics::{Metrics, Outcome};
 use crate::needle::{Needle, NeedleEvent, NeedlePhase, needle_direction};
-use crate::palpation::{Palpation, PalpationParams};
+use crate::palpation::{Palpation, PalpationParams, bone_layer_depth_mm};
 use crate::tissue::NeedleModel;
 use clem_anatomy::{Scene, TissueRole, scene::landmark};
 use clem_geom::DVec3;
-use clem_haptics::{AxisConstraintParams, BUTTON_2, SurfaceParams, ToolState};
-use clem_model::ContinuumProfile;
+use clem_haptics::{AxisConstraintParams, BUTTON_2, Capabilities, SurfaceParams, ToolState};
+use clem_model::{AnyProfile, ContinuumProfile};
 
-/// The parameter sets shipped in `params/default.toml` (fitted to the discrete LEM reference).
-const DEFAULT_PARAMS: &str = include_str!("../../../params/default.toml");
+/// One tool's skin, from one parameter set: the dent's shape and the force per depth of the
+/// same material.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ToolMaterial {
+    /// The set's name (`needle`, `finger`, or the user's).
+    pub set: String,
+    /// Where it came from: the file (or "shipped") and the set's source text.
+    pub source: String,
+    /// The dent's shape (either model).
+    pub profile: AnyProfile,
+    /// The skin's indentation stiffness under this tool, N/mm.
+    pub stiffness_n_per_mm: f64,
+}
 
-/// The skin's foundation stiffness `E / L0`, N/mm³: E ≈ 80 kPa for in-vivo skin over
-/// subcutis (indentation studies report tens of kPa) over L0 = 15 mm of soft tissue. Times the
-/// continuum model's effective area it gives the indentation stiffness.
-pub const SKIN_FOUNDATION_N_PER_MM3: f64 = 0.0053;
+impl ToolMaterial {
+    /// Checks that the stiffness is a positive number.
+    pub fn new(
+        set: impl Into<String>,
+        source: impl Into<String>,
+        profile: AnyProfile,
+        stiffness_n_per_mm: f64,
+    ) -> Result<Self, SimError> {
+        let set = set.into();
+        if !(stiffness_n_per_mm.is_finite() && stiffness_n_per_mm > 0.0) {
+            return Err(SimError::Config(format!(
+                "parameter set '{set}': the stiffness must be a positive number of N/mm, not {stiffness_n_per_mm}"
+            )));
+        }
+        Ok(Self {
+            set,
+            source: source.into(),
+            profile,
+            stiffness_n_per_mm,
+        })
+    }
+}
 
-/// The skin's mechanics for the tool: the fitted profiles of a needle and of a fingertip.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// The skin's mechanics for the tools: the needle's and the fingertip's parameter sets.
+#[derive(Debug, Clone, PartialEq)]
 pub struct SkinMechanics {
-    /// The profile a needle tip makes (also what the renderer's Deformer uses while the needle
-    /// tents the skin).
-    pub needle: ContinuumProfile,
-    /// The profile a fingertip makes.
-    pub finger: ContinuumProfile,
-    /// `E / L0`, N/mm³.
-    pub foundation_n_per_mm3: f64,
+    /// Under a needle tip (also the dent drawn while the needle tents the skin).
+    pub needle: ToolMaterial,
+    /// Under a fingertip.
+    pub finger: ToolMaterial,
 }
 
-#[derive(serde::Deserialize)]
-struct ParamSetText {
-    lambda_mm: f64,
-    contact_radius_mm: f64,
-    radius_mm: f64,
-}
-
-#[derive(serde::Deserialize)]
-struct ParamsText {
-    sets: std::collections::BTreeMap<String, ParamSetText>,
+/// The shipped sets of `params/default.toml` (docs/default-parameters.md: one LEM material,
+/// E 20 kPa, L0 10 mm, k 0.085 N/mm; an 18 G needle and a 5 mm fingertip). The test
+/// `crates/cli/tests/defaults.rs` checks that these equal the file's sets.
+pub mod shipped {
+    /// The needle set: continuum λ (mm), contact radius (mm), cut-off R (mm), stiffness (N/mm).
+    pub const NEEDLE: (f64, f64, f64, f64) = (
+        6.515811000327741,
+        0.5467938416552307,
+        15.0,
+        0.20490760263258812,
+    );
+    /// The finger set, as [`NEEDLE`].
+    pub const FINGER: (f64, f64, f64, f64) = (
+        6.518943277729683,
+        4.915581717149328,
+        20.0,
+        0.7769703467190836,
+    );
+    /// The sets' sources.
+    pub const SOURCE: &str =
+        "shipped params/default.toml (discrete LEM reference, docs/default-parameters.md)";
 }
 
 impl SkinMechanics {
-    /// The shipped parameter sets `needle` and `finger` with [`SKIN_FOUNDATION_N_PER_MM3`].
+    /// The shipped sets `needle` and `finger` ([`shipped`]).
     pub fn shipped() -> Result<Self, SimError> {
-        let file: ParamsText = toml::from_str(DEFAULT_PARAMS)
-            .map_err(|e| SimError::Config(format!("params/default.toml: {e}")))?;
-        let set = |name: &str| -> Result<ContinuumProfile, SimError> {
-            let s = file.sets.get(name).ok_or_else(|| {
-                SimError::Config(format!("params/default.toml has no set '{name}'"))
-            })?;
-            ContinuumProfile::new(s.lambda_mm, s.contact_radius_mm, s.radius_mm)
-                .map_err(|e| SimError::Config(format!("params/default.toml set {name}: {e}")))
+        let set = |name: &str, (lambda, a, r, k): (f64, f64, f64, f64)| {
+            let profile = ContinuumProfile::new(lambda, a, r)
+                .map_err(|e| SimError::Config(format!("shipped set {name}: {e}")))?;
+            ToolMaterial::new(name, shipped::SOURCE, profile.into(), k)
         };
         Ok(Self {
-            needle: set("needle")?,
-            finger: set("finger")?,
-            foundation_n_per_mm3: SKIN_FOUNDATION_N_PER_MM3,
+            needle: set("needle", shipped::NEEDLE)?,
+            finger: set("finger", shipped::FINGER)?,
         })
-    }
-
-    /// The skin's stiffness under a needle tip, N/mm.
-    pub fn needle_stiffness_n_per_mm(&self) -> f64 {
-        self.needle.stiffness_n_per_mm(self.foundation_n_per_mm3)
-    }
-
-    /// The skin's stiffness under a fingertip, N/mm.
-    pub fn finger_stiffness_n_per_mm(&self) -> f64 {
-        self.finger.stiffness_n_per_mm(self.foundation_n_per_mm3)
     }
 }
 
@@ -84,33 +107,43 @@ pub struct SessionConfig {
     pub needle: NeedleModel,
     /// Lateral hold of an inserted needle.
     pub lateral: AxisConstraintParams,
-    /// Palpation (its skin stiffness is the finger's, unless set otherwise).
+    /// Palpation: the skin's damping and friction, and the bone's own stiffness and damping
+    /// (the skin's stiffness is the finger set's; the haptic mapping may lower the bone's
+    /// stiffness and raise its damping for the device).
     pub palpation: PalpationParams,
+    /// The device the forces are rendered on: its limits decide the [`HapticMapping`].
+    pub device: Capabilities,
 }
 
 impl SessionConfig {
-    /// The shipped skin parameters and the default tissue table.
+    /// The shipped skin parameters and the default tissue table, on a Geomagic Touch.
     pub fn shipped() -> Result<Self, SimError> {
-        let skin = SkinMechanics::shipped()?;
-        let finger_k = skin.finger_stiffness_n_per_mm();
-        Ok(Self {
+        Ok(Self::with_skin(SkinMechanics::shipped()?))
+    }
+
+    /// The default tissue table and palpation with the skin `skin`, on a Geomagic Touch.
+    pub fn with_skin(skin: SkinMechanics) -> Self {
+        Self {
+            palpation: PalpationParams {
+                skin: SurfaceParams {
+                    stiffness_n_per_mm: skin.finger.stiffness_n_per_mm,
+                    damping_n_s_per_m: 1.0,
+                    friction: 0.3,
+                },
+                // Bone under 2 mm of incompressible soft tissue: six times the skin's
+                // stiffness (chosen; the mapping bounds it by the device's).
+                bone_stiffness_n_per_mm: 6.0 * skin.finger.stiffness_n_per_mm,
+                bone_damping_n_s_per_m: 2.0,
+                bone_padding_mm: 2.0,
+            },
             skin,
             needle: NeedleModel::default(),
             lateral: AxisConstraintParams {
                 lateral_stiffness_n_per_mm: 0.6,
                 lateral_damping_n_s_per_m: 2.0,
             },
-            palpation: PalpationParams {
-                skin: SurfaceParams {
-                    stiffness_n_per_mm: finger_k,
-                    damping_n_s_per_m: 1.0,
-                    friction: 0.3,
-                },
-                bone_stiffness_n_per_mm: (6.0 * finger_k).max(1.0),
-                bone_damping_n_s_per_m: 2.0,
-                bone_padding_mm: 2.0,
-            },
-        })
+            device: Capabilities::geomagic_touch(),
+        }
     }
 }
 
@@ -138,7 +171,7 @@ pub struct Snapshot {
     pub direction: DVec3,
     /// Needle or finger.
     pub mode: ToolMode,
-    /// The force on the tool, N (before the servo's safety).
+    /// The tissue's force on the tool, N (before the haptic mapping and the servo's safety).
     pub force_n: DVec3,
     /// The axial force on the needle, N (negative resists insertion); for the finger, the
     /// normal force.
@@ -166,6 +199,8 @@ pub struct Snapshot {
 pub struct Session {
     index: TissueIndex,
     config: SessionConfig,
+    mapping: HapticMapping,
+    palpation_params: PalpationParams,
     needle: Needle,
     palpation: Palpation,
     notch: Option<DVec3>,
@@ -175,19 +210,53 @@ pub struct Session {
 /// What one tick gave.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TickOutput {
-    /// Force on the tool, N.
+    /// Force to render on the device, N: the tissue's force ([`Snapshot::force_n`]) through
+    /// the [`HapticMapping`], before the servo's safety.
     pub force_n: DVec3,
     /// The needle event of this tick, if any.
     pub event: Option<NeedleEvent>,
 }
 
 impl Session {
-    /// A session on `scene` (which needs a skin) with `config`.
+    /// A session on `scene` (which needs a skin) with `config`. The [`HapticMapping`] for
+    /// `config.device` is derived here, the one place the rendered stiffnesses are set: the
+    /// finger's knee from the stiff layer under the scene's `clavicle_point` (else under the
+    /// `insertion_site`, else [`crate::mapping::DEFAULT_KNEE_DEPTH_MM`]).
     pub fn new(scene: &Scene, config: SessionConfig) -> Result<Self, SimError> {
         let index = TissueIndex::new(scene)?;
+        let padding = config.palpation.bone_padding_mm;
+        let knee_depth_mm = [landmark::CLAVICLE_POINT, landmark::INSERTION_SITE]
+            .into_iter()
+            .filter_map(|name| scene.landmark(name))
+            .find_map(|point| bone_layer_depth_mm(&index, padding, point))
+            .unwrap_or(crate::mapping::DEFAULT_KNEE_DEPTH_MM);
+        let mapping = HapticMapping::derive(
+            &config.device,
+            &config.skin,
+            &config.needle,
+            knee_depth_mm,
+            (
+                config.palpation.bone_stiffness_n_per_mm,
+                config.palpation.bone_damping_n_s_per_m,
+            ),
+            config.palpation.skin.damping_n_s_per_m,
+        );
+        let mut needle_model = config.needle.clone();
+        needle_model.axial_damping_n_s_per_m = mapping.needle_axial_damping_n_s_per_m;
+        needle_model.tissues[crate::tissue::role_index(TissueRole::Bone)]
+            .boundary_stiffness_n_per_mm = mapping.needle_bone_stiffness_n_per_mm;
+        let palpation_params = PalpationParams {
+            skin: SurfaceParams {
+                stiffness_n_per_mm: config.skin.finger.stiffness_n_per_mm,
+                ..config.palpation.skin
+            },
+            bone_stiffness_n_per_mm: mapping.finger_bone_stiffness_n_per_mm,
+            bone_damping_n_s_per_m: mapping.finger_bone_damping_n_s_per_m,
+            ..config.palpation
+        };
         let needle = Needle::new(
-            config.needle.clone(),
-            config.skin.needle_stiffness_n_per_mm(),
+            needle_model,
+            config.skin.needle.stiffness_n_per_mm,
             config.lateral,
         );
         Ok(Self {
@@ -195,9 +264,16 @@ impl Session {
             needle,
             palpation: Palpation::new(),
             notch: scene.landmark(landmark::STERNAL_NOTCH),
+            mapping,
+            palpation_params,
             config,
             snapshot: Snapshot::default(),
         })
+    }
+
+    /// How the forces are rendered on the configured device.
+    pub fn mapping(&self) -> &HapticMapping {
+        &self.mapping
     }
 
     /// The configuration.
@@ -262,7 +338,7 @@ impl Session {
             ToolMode::Palpate => {
                 let out = self
                     .palpation
-                    .tick(&self.index, &self.config.palpation, tip, velocity);
+                    .tick(&self.index, &self.palpation_params, tip, velocity);
                 s.force_n = out.force_n;
                 s.axial_n = out.force_n.length();
                 s.depth_mm = out.depth_mm;
@@ -299,8 +375,12 @@ impl Session {
                 }
             }
         }
+        let scale = match mode {
+            ToolMode::Needle => self.mapping.needle_scale,
+            ToolMode::Palpate => self.mapping.finger_scale,
+        };
         TickOutput {
-            force_n: s.force_n,
+            force_n: s.force_n * scale,
             event,
         }
     }

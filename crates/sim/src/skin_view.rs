@@ -3,12 +3,12 @@
 
 use crate::session::{SkinMechanics, Snapshot, ToolMode};
 use clem_geom::{DVec3, GeomError, TriMesh};
-use clem_model::{ContinuumProfile, Deformer};
+use clem_model::{AnyProfile, Deformer};
 
 /// The deformed skin, updated from the servo's latest [`Snapshot`] once per frame.
 #[derive(Debug)]
 pub struct SkinView {
-    deformer: Deformer<ContinuumProfile>,
+    deformer: Deformer<AnyProfile>,
     mechanics: SkinMechanics,
     mode: ToolMode,
 }
@@ -17,7 +17,7 @@ impl SkinView {
     /// Indexes the skin's rest shape.
     pub fn new(skin: &TriMesh, mechanics: SkinMechanics) -> Result<Self, GeomError> {
         Ok(Self {
-            deformer: Deformer::new(skin.positions(), mechanics.needle)?,
+            deformer: Deformer::new(skin.positions(), mechanics.needle.profile)?,
             mechanics,
             mode: ToolMode::Needle,
         })
@@ -32,8 +32,8 @@ impl SkinView {
         if snapshot.dent_mode != self.mode {
             self.mode = snapshot.dent_mode;
             let profile = match self.mode {
-                ToolMode::Needle => self.mechanics.needle,
-                ToolMode::Palpate => self.mechanics.finger,
+                ToolMode::Needle => self.mechanics.needle.profile,
+                ToolMode::Palpate => self.mechanics.finger.profile,
             };
             self.deformer.release();
             self.deformer.set_profile(profile)?;

@@ -13,7 +13,7 @@
 //!
 //! | role | puncture, N | boundary stiffness, N/mm | cutting, N | friction, N/mm | notes |
 //! |---|---|---|---|---|---|
-//! | skin | 2.0 | the fitted C-LEM skin (continuum model) | 0.4 | 0.010 | skin peak forces of about 1–3 N for hypodermic needles (Schneider, Peck & Melvin 1978, UM-HSRI-78-23; Jiang et al. 2014) |
+//! | skin | 1.2 | the skin set's stiffness (`stiffness_n_per_mm`) | 0.4 | 0.010 | skin peak forces of about 0.5–3 N for hypodermic needles (Schneider, Peck & Melvin 1978, UM-HSRI-78-23; Jiang et al. 2014); 1.2 N, the middle of the range, with the 18 G skin stiffness of 0.205 N/mm tents the skin about 6 mm |
 //! | fat | 0 (no membrane) | — | 0.15 | 0.004 | fat cuts with little force |
 //! | muscle | 0.8 (fascia) | 0.25 | 0.4 | 0.015 | fascia gives a second, smaller peak |
 //! | vein | 0.4 | 0.12 | 0.1 | 0.008 | the thin venous wall tents, then gives way with a distinct drop (the peak automatic venipuncture detects) |
@@ -86,7 +86,7 @@ impl Default for NeedleModel {
         Self {
             tissues: [
                 // Skin: its boundary stiffness is replaced by the skin model's (see Session).
-                t(2.0, 0.3, 0.4, 0.010),
+                t(1.2, 0.3, 0.4, 0.010),
                 t(0.0, 0.0, 0.15, 0.004),
                 t(0.8, 0.25, 0.4, 0.015),
                 t(f64::INFINITY, 3.0, 0.0, 0.0),

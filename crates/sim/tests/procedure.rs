@@ -79,7 +79,8 @@ fn axial_force_rises_before_the_skin_puncture_and_drops_after() {
     let k = SessionConfig::shipped()
         .unwrap()
         .skin
-        .needle_stiffness_n_per_mm();
+        .needle
+        .stiffness_n_per_mm;
     let tent = &trace[contact + 1..puncture];
     assert!(tent.len() > 100, "tenting lasts {} ticks", tent.len());
     for w in tent.windows(2) {
@@ -87,8 +88,8 @@ fn axial_force_rises_before_the_skin_puncture_and_drops_after() {
     }
     let peak = -trace[puncture].1;
     assert!(
-        (peak - 2.0).abs() < 0.01,
-        "puncture at {peak} N (threshold 2 N)"
+        (peak - 1.2).abs() < 0.01,
+        "puncture at {peak} N (threshold 1.2 N)"
     );
     let tent_depth = peak / k;
     let (s0, s1) = (trace[contact].0, trace[puncture].0);
@@ -201,7 +202,11 @@ fn palpation_feels_the_clavicle_as_a_stiffer_layer() {
     // At the clavicle point (the bone's centre 13–17 mm under the skin): press straight in.
     let site = at(landmark::CLAVICLE_POINT);
     let skin = session.index().skin().nearest_point(site, 30.0).unwrap();
-    assert!(skin.distance_mm < 1.0, "{} mm off the skin", skin.distance_mm);
+    assert!(
+        skin.distance_mm < 1.0,
+        "{} mm off the skin",
+        skin.distance_mm
+    );
     let normal = session.index().skin_normal(skin.triangle);
     let q = orientation_for(-normal);
     let mut curve = Vec::new();
@@ -225,8 +230,10 @@ fn palpation_feels_the_clavicle_as_a_stiffer_layer() {
     let soft = slope(1.0, 3.0);
     let hard = slope(17.0, 19.0);
     assert!(soft > 0.0, "skin pushes back: {soft} N/mm");
+    // The haptic mapping (crates/sim/src/mapping.rs) makes the bone layer the stiffest the
+    // Touch renders (1.02 N/mm) and the slope past the knee at least twice the skin's.
     assert!(
-        hard > 3.0 * soft,
+        hard >= 2.0 * soft,
         "bone layer {hard} N/mm vs skin {soft} N/mm"
     );
     // Never pulls in.

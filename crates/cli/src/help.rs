@@ -71,7 +71,9 @@ Examples:
   # A scripted insertion without a window, its log and result kept in run/
   clem sim --headless --script examples/infraclavicular.toml --out run
   # The recorded session recomputed from its log
-  clem sim --replay run";
+  clem sim --replay run
+  # The same session on a simulated clock, as fast as the CPU allows, as JSON
+  clem sim --headless --fast --script examples/artery.toml --json";
 
 /// `clem render --help`.
 pub const RENDER: &str = "\

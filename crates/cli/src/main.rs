@@ -25,9 +25,11 @@ mod paths;
 mod phantom_cmd;
 mod plot;
 mod profile_cmd;
+mod progress;
 mod render_cmd;
 mod sanity;
 mod sim_cmd;
+mod trace_plot;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;

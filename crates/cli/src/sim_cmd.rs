@@ -59,7 +59,7 @@ pub struct SimArgs {
     /// Run the --script on a simulated clock (exact 1 ms servo ticks, the skin updated every
     /// 1/60 s of simulated time) as fast as the CPU allows: the same session and log, without
     /// the servo's timing figures.
-    #[arg(long, requires = "script")]
+    #[arg(long)]
     pub fast: bool,
     /// Write the session log (session.jsonl) and the result (result.json) here.
     #[arg(long)]
@@ -156,6 +156,12 @@ pub fn load_scene(scene: Option<&Path>) -> Result<(Scene, String)> {
 
 /// Runs `clem sim --headless` or `clem sim --replay`; the window is `clem-app`'s.
 pub fn run(args: &SimArgs) -> Result<()> {
+    if args.fast && !(args.headless && args.script.is_some()) {
+        bail!(
+            "--fast runs a --headless --script on a simulated clock; a window or a --device a \
+             driver moves runs in real time: leave --fast out"
+        );
+    }
     if let Some(log) = &args.replay {
         refuse_window_options(args, "--replay", "the recorded tool states are replayed")?;
         if let Some(out) = &args.out {

@@ -9,7 +9,8 @@
 //!   the scanner table, and [`mask_surface`].
 //! - [`scene_from_ct`] (a CT and optional label masks to a scene) and [`phantom_scene`];
 //!   [`thorax_phantom`], the built-in synthetic CT with its label map and landmarks, and
-//!   [`builtin_scene`], its scene, cached.
+//!   [`builtin_scene`], its scene, cached; [`generate_patient`], a different chest per seed
+//!   from published anatomy ([`patient`]), and [`patient_scene_cached`], its scene.
 //! - [`Scene`], [`Tissue`], [`TissueRole`], and scene folders: [`read_scene`], [`write_scene`]
 //!   and the `scene.toml` format ([`SceneFile`]).
 
@@ -17,7 +18,9 @@ mod components;
 mod decimate;
 mod error;
 mod marching_cubes;
+pub mod patient;
 pub mod phantom;
+mod rng;
 pub mod scene;
 mod scene_build;
 mod scene_dir;
@@ -28,15 +31,17 @@ pub use components::{body_mask, components};
 pub use decimate::{DECIMATE_MAX_RELATIVE_ERROR, decimate};
 pub use error::AnatomyError;
 pub use marching_cubes::marching_cubes;
+pub use patient::{Measurements, Patient, PatientOptions, PatientParams, Side, generate_patient};
 pub use phantom::{Phantom, PhantomOptions, thorax_phantom};
 pub use scene::{Scene, SceneFile, Tissue, TissueRole};
 pub use scene_build::{
     CLAVICLE_SEARCH_MM, LabelMap, SceneOptions, SceneReport, clavicle_point_from_bone,
-    phantom_scene, scene_from_ct,
+    patient_scene, phantom_scene, scene_from_ct,
 };
 pub use scene_dir::{
-    BUILTIN_SURFACE, PHANTOM_SCENE_VERSION, SCENE_FILE, builtin_scene, builtin_scene_dir,
-    default_cache_root, read_scene, write_scene,
+    BUILTIN_SURFACE, PATIENT_SCENE_VERSION, PATIENT_VOXEL_MM, PHANTOM_SCENE_VERSION, SCENE_FILE,
+    builtin_scene, builtin_scene_dir, default_cache_root, patient_scene_cached, patient_scene_dir,
+    read_scene, write_scene,
 };
 pub use segment::{SurfaceOptions, mask_surface};
 pub use smooth::{TAUBIN_LAMBDA, TAUBIN_MU, taubin_smooth};

@@ -27,6 +27,7 @@
 //! [`PhantomOptions::noise_hu`] (10 HU by default) added to every voxel, clamped at −1024 HU.
 
 use crate::AnatomyError;
+use crate::rng::{normal_from, splitmix};
 use clem_geom::{DVec3, Volume};
 use rayon::prelude::*;
 
@@ -390,6 +391,11 @@ pub(crate) fn skin_point_over(depth: impl Fn(DVec3) -> f64, p: DVec3) -> DVec3 {
     q
 }
 
+/// Distance from `p` to a polyline, mm (infinite for fewer than two points).
+pub(crate) fn polyline_distance_to(p: DVec3, line: &[DVec3]) -> f64 {
+    nearest_on_polyline(line, p).distance(p) + if line.len() < 2 { f64::INFINITY } else { 0.0 }
+}
+
 /// Distance from `p` to a set of segments (infinite for none).
 fn polyline_distance(p: DVec3, segments: &[[DVec3; 2]]) -> f64 {
     segments
@@ -508,18 +514,9 @@ fn tissue(p: DVec3, near: &Near, contrast: bool) -> (u8, f32) {
 /// A deterministic standard normal sample for voxel `n`, truncated to ±3.
 fn noise(seed: u64, n: u64) -> f64 {
     // SplitMix64 of (seed, n): two independent uniforms, then Box–Muller.
-    let mix = |mut z: u64| {
-        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    let h1 = mix(seed ^ mix(n.wrapping_mul(2)));
-    let h2 = mix(seed ^ mix(n.wrapping_mul(2).wrapping_add(1)));
-    let u1 = ((h1 >> 11) as f64 + 0.5) / (1u64 << 53) as f64;
-    let u2 = (h2 >> 11) as f64 / (1u64 << 53) as f64;
-    let g = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-    g.clamp(-3.0, 3.0)
+    let h1 = splitmix(seed ^ splitmix(n.wrapping_mul(2)));
+    let h2 = splitmix(seed ^ splitmix(n.wrapping_mul(2).wrapping_add(1)));
+    normal_from(h1, h2).clamp(-3.0, 3.0)
 }
 
 /// Builds the phantom (see the module documentation for its anatomy and frame).

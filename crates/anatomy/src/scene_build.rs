@@ -340,13 +340,13 @@ fn label_values(map: &LabelMap) -> Vec<(f64, String)> {
     }
 }
 
-/// The phantom's skin: the zero level of its analytic body distance (smooth, no voxel
-/// terraces), lightly smoothed and decimated as `surface` says.
-fn skin_surface(
-    phantom: &Phantom,
+/// A skin from an analytic body distance (mm, positive inside): its zero level (smooth, no
+/// voxel terraces), lightly smoothed and decimated as `surface` says.
+fn distance_skin(
+    distance: &Volume<f32>,
     surface: &SurfaceOptions,
 ) -> Result<clem_geom::TriMesh, AnatomyError> {
-    let mut mesh = crate::marching_cubes(&phantom.body_distance(), 0.0)?;
+    let mut mesh = crate::marching_cubes(distance, 0.0)?;
     if surface.smooth_iterations > 0 {
         mesh = crate::taubin_smooth(&mesh, 2, crate::TAUBIN_LAMBDA, crate::TAUBIN_MU)?;
     }
@@ -360,7 +360,45 @@ fn skin_surface(
 /// fat, muscle, the clavicle and the first rib, the subclavian vein and artery, and the lung
 /// (with its pleural layer), with the phantom's landmarks.
 pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scene, AnatomyError> {
-    let labels = &phantom.labels;
+    labelled_scene(
+        "phantom",
+        &phantom.labels,
+        &phantom.body_distance(),
+        &phantom.landmarks,
+        "first_rib",
+        surface,
+    )
+}
+
+/// A generated patient's scene: its label map and body distance on a grid of `voxel_mm`
+/// through the same steps as the phantom's, with the patient's landmarks. The ribs (all
+/// labelled as bone with the first rib's label) are one tissue, `ribs`.
+pub fn patient_scene(
+    patient: &crate::Patient,
+    voxel_mm: f64,
+    surface: &SurfaceOptions,
+) -> Result<Scene, AnatomyError> {
+    let (labels, distance) = patient.volumes(voxel_mm)?;
+    labelled_scene(
+        &patient.name(),
+        &labels,
+        &distance,
+        &patient.landmarks,
+        "ribs",
+        surface,
+    )
+}
+
+/// A scene from a label map with the phantom's `LABEL_*` values and an analytic body
+/// distance for the skin; the first-rib label's tissue is called `rib_name`.
+fn labelled_scene(
+    name: &str,
+    labels: &Volume<u8>,
+    body_distance: &Volume<f32>,
+    landmarks: &[(String, DVec3)],
+    rib_name: &str,
+    surface: &SurfaceOptions,
+) -> Result<Scene, AnatomyError> {
     let mask = |keep: &dyn Fn(u8) -> bool| {
         let mut m = labels.filled_like(false);
         for (o, &l) in m.data_mut().iter_mut().zip(labels.data()) {
@@ -376,7 +414,7 @@ pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scen
             l == LABEL_MUSCLE
         }),
         ("clavicle", TissueRole::Bone, &|l| l == LABEL_CLAVICLE),
-        ("first_rib", TissueRole::Bone, &|l| l == LABEL_FIRST_RIB),
+        (rib_name, TissueRole::Bone, &|l| l == LABEL_FIRST_RIB),
         ("subclavian_vein", TissueRole::Vein, &|l| l == LABEL_VEIN),
         ("subclavian_artery", TissueRole::Artery, &|l| {
             l == LABEL_ARTERY
@@ -387,7 +425,7 @@ pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scen
         .iter()
         .map(|(name, role, keep)| {
             let mesh = if *role == TissueRole::Skin {
-                skin_surface(phantom, surface)?
+                distance_skin(body_distance, surface)?
             } else {
                 mask_surface(&mask(*keep), surface)?
             };
@@ -395,8 +433,8 @@ pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scen
         })
         .collect::<Result<Vec<_>, AnatomyError>>()?;
     Ok(Scene {
-        name: "phantom".to_owned(),
+        name: name.to_owned(),
         tissues,
-        landmarks: phantom.landmarks.clone(),
+        landmarks: landmarks.to_vec(),
     })
 }

@@ -1,6 +1,7 @@
 //! Scene folders on disk (`scene.toml` and one mesh per tissue), and the built-in phantom
 //! scene, built once and cached.
 
+use crate::patient::{Patient, PatientOptions, generate_patient};
 use crate::phantom::{PhantomOptions, thorax_phantom};
 use crate::scene::{SceneFile, TissueEntry};
 use crate::segment::SurfaceOptions;
@@ -162,14 +163,61 @@ pub fn builtin_scene(cache_root: Option<&Path>) -> Result<(Scene, bool), Anatomy
     })?;
     let scene = phantom_scene(&phantom, &BUILTIN_SURFACE)?;
     if let Some(dir) = &dir {
-        if let Some(parent) = dir.parent() {
-            let _ = std::fs::create_dir_all(parent);
-        }
-        let tmp = dir.with_extension(format!("tmp{}", std::process::id()));
-        // A cache that cannot be written only costs the next start the build again.
-        if write_scene(&scene, &tmp).is_ok() && std::fs::rename(&tmp, dir).is_err() {
-            let _ = std::fs::remove_dir_all(&tmp);
-        }
+        write_cache(&scene, dir);
     }
     Ok((scene, false))
+}
+
+/// Bumped whenever the patient generator or its scene pipeline changes, so a stale cache is
+/// rebuilt.
+pub const PATIENT_SCENE_VERSION: u32 = 1;
+
+/// The voxel size a patient's scene is meshed at, mm.
+pub const PATIENT_VOXEL_MM: f64 = 1.0;
+
+/// The folder a patient's scene is cached in under `cache_root`.
+pub fn patient_scene_dir(cache_root: &Path, patient: &Patient) -> PathBuf {
+    cache_root.join(format!("{}-v{PATIENT_SCENE_VERSION}", patient.name()))
+}
+
+/// A generated patient and its scene ([`crate::patient_scene`] at [`PATIENT_VOXEL_MM`] with
+/// [`BUILTIN_SURFACE`]), read from `cache_root` when it was built before with the same
+/// landmarks, otherwise built and written there the way [`builtin_scene`] does. Returns the
+/// patient, the scene and whether the scene came from the cache.
+pub fn patient_scene_cached(
+    options: &PatientOptions,
+    cache_root: Option<&Path>,
+) -> Result<(Patient, Scene, bool), AnatomyError> {
+    let patient = generate_patient(options)?;
+    let dir = cache_root.map(|root| patient_scene_dir(root, &patient));
+    if let Some(dir) = &dir
+        && dir.join(SCENE_FILE).is_file()
+        && let Ok(scene) = read_scene(dir)
+    {
+        let same = patient
+            .landmarks
+            .iter()
+            .all(|(n, p)| scene.landmark(n).is_some_and(|q| q.distance(*p) < 1e-9));
+        if same {
+            return Ok((patient, scene, true));
+        }
+        let _ = std::fs::remove_dir_all(dir);
+    }
+    let scene = crate::patient_scene(&patient, PATIENT_VOXEL_MM, &BUILTIN_SURFACE)?;
+    if let Some(dir) = &dir {
+        write_cache(&scene, dir);
+    }
+    Ok((patient, scene, false))
+}
+
+/// Writes a cached scene into a temporary folder renamed into place (so an interrupted build
+/// leaves no half cache); a cache that cannot be written only costs the next start the build.
+fn write_cache(scene: &Scene, dir: &Path) {
+    if let Some(parent) = dir.parent() {
+        let _ = std::fs::create_dir_all(parent);
+    }
+    let tmp = dir.with_extension(format!("tmp{}", std::process::id()));
+    if write_scene(scene, &tmp).is_ok() && std::fs::rename(&tmp, dir).is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
 }

@@ -6,7 +6,6 @@
 
 use crate::loading::prepare;
 use crate::panels::{self, PanelState, Readout, TissueToggle};
-use crate::plot::ForceSample;
 use crate::view3d::{add_scene, frame_desc, home_camera, place_tools};
 use anyhow::Result;
 use clem_anatomy::Scene;
@@ -217,7 +216,16 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
             uploaded_vertices: uploaded.as_ref().map_or(0, |u| u.vertices),
             ..Readout::default()
         };
-        panel.plot.push(ForceSample::from_snapshot(&snapshot));
+        // The trace row of the synthetic tick (an ideal device: rendered as the tissue's).
+        panel.plot.push(&clem_sim::TraceRow {
+            time_s: snapshot.time_s,
+            tool: Some(snapshot.mode),
+            depth_mm: snapshot.depth_mm,
+            force_n: -snapshot.axial_n,
+            rendered_force_n: -snapshot.axial_n,
+            tissue: None,
+            events: [None, None],
+        });
         let raw = egui::RawInput {
             screen_rect: Some(egui::Rect::from_min_size(
                 egui::Pos2::ZERO,

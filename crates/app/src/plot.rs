@@ -1,123 +1,233 @@
-//! The live force-against-depth plot: the last few seconds of the tool's resisting force over
-//! its depth, sampled once per frame from the same snapshot that is drawn.
+//! The force-against-depth plot of the current attempt, from the servo's record: every tick's
+//! [`TraceRow`] (the force trace, `clem_sim::trace`) goes in; the plot keeps the whole attempt
+//! at a bounded number of points (decimated for display) and draws the force the device
+//! rendered, or the tissue's force on a toggle, with the pops marked.
+//!
+//! An attempt opens when the needle touches the skin (or is found pressing it) with no attempt
+//! open, and closes when the needle is withdrawn or the tool changes; the finger's presses are
+//! an attempt each time the tool becomes the finger. A closed attempt stays on show until the
+//! next one opens.
 
-use clem_sim::{Snapshot, ToolMode};
+use clem_sim::{ToolMode, TraceEvent, TraceRow};
 use eframe::egui;
-use egui_plot::{Corner, Legend, Line, Plot, Points};
-use std::collections::VecDeque;
+use egui_plot::{Corner, Legend, Line, MarkerShape, Plot, Points};
 
-/// One sample.
+/// The most points the plot keeps of an attempt; past it, pairs of points are merged (each
+/// point then stands for twice as many ticks). 2000 points is about one per pixel of the
+/// widest plot the panel draws, twice over.
+pub const MAX_POINTS: usize = 2000;
+
+/// One point of the curve.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ForceSample {
-    /// Session time, s.
-    pub time_s: f64,
-    /// Depth of the tip past the skin, mm.
+pub struct ForcePoint {
+    /// Depth past the rest skin surface, mm.
     pub depth_mm: f64,
-    /// The force resisting the tool, N (for the needle: minus the axial force; for the
-    /// finger: the normal force).
-    pub force_n: f64,
-    /// Needle or finger.
-    pub mode: ToolMode,
+    /// The force the device rendered along the axis, N (positive against the motion).
+    pub rendered_n: f64,
+    /// The tissue's force along the axis, N (positive against the motion).
+    pub tissue_n: f64,
 }
 
-impl ForceSample {
-    /// The sample a snapshot gives.
-    pub fn from_snapshot(s: &Snapshot) -> Self {
+impl ForcePoint {
+    fn of(row: &TraceRow) -> Self {
         Self {
-            time_s: s.time_s,
-            depth_mm: s.depth_mm,
-            force_n: match s.mode {
-                ToolMode::Needle => -s.axial_n,
-                ToolMode::Palpate => s.axial_n,
-            },
-            mode: s.mode,
+            depth_mm: row.depth_mm,
+            rendered_n: row.rendered_force_n,
+            tissue_n: row.force_n,
+        }
+    }
+
+    /// The point of `self` and `other` with the larger rendered force (a peak survives the
+    /// merge that decimates the curve).
+    fn stronger(self, other: Self) -> Self {
+        if other.rendered_n.abs() > self.rendered_n.abs() {
+            other
+        } else {
+            self
         }
     }
 }
 
-/// The samples of the last `window_s` seconds.
-#[derive(Debug, Clone, PartialEq)]
+/// The current attempt's curve (see the [module docs](self)).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ForcePlot {
-    /// How much history is kept, s.
-    pub window_s: f64,
-    samples: VecDeque<ForceSample>,
-}
-
-impl Default for ForcePlot {
-    fn default() -> Self {
-        Self::new(5.0)
-    }
+    /// Draw the tissue's force instead of the rendered one.
+    pub show_tissue: bool,
+    /// The attempt's points, each standing for `stride` ticks.
+    points: Vec<ForcePoint>,
+    /// Ticks per kept point (a power of two).
+    stride: u64,
+    /// The point being gathered from the ticks since the last kept one, and how many.
+    gathering: Option<(ForcePoint, u64)>,
+    /// The pops of the attempt: the peak before each `puncture:` event, and the tissue.
+    pops: Vec<(ForcePoint, String)>,
+    /// The tool of the attempt on show, and whether it is still open.
+    tool: Option<ToolMode>,
+    open: bool,
+    /// The newest row taken (inside an attempt or not).
+    latest: Option<TraceRow>,
+    /// The point of the row before the newest (the peak of a pop).
+    previous: Option<ForcePoint>,
 }
 
 impl ForcePlot {
-    /// An empty plot keeping `window_s` seconds.
-    pub fn new(window_s: f64) -> Self {
+    /// An empty plot showing the rendered force.
+    pub fn new() -> Self {
         Self {
-            window_s,
-            samples: VecDeque::new(),
+            stride: 1,
+            ..Self::default()
         }
     }
 
-    /// Adds a sample (older ones than the window drop out; a time going back, as after a new
-    /// attempt, clears the history).
-    pub fn push(&mut self, sample: ForceSample) {
-        if !(sample.time_s.is_finite() && sample.depth_mm.is_finite() && sample.force_n.is_finite())
-        {
+    /// Takes the next tick's row (rows in tick order).
+    pub fn push(&mut self, row: &TraceRow) {
+        let finite =
+            row.depth_mm.is_finite() && row.force_n.is_finite() && row.rendered_force_n.is_finite();
+        if !finite {
             return;
         }
-        if self
-            .samples
-            .back()
-            .is_some_and(|last| sample.time_s < last.time_s)
-        {
-            self.samples.clear();
+        let point = ForcePoint::of(row);
+        let previous = self.previous.replace(point);
+        self.latest = Some(*row);
+        let Some(tool) = row.tool else {
+            return;
+        };
+        if self.tool != Some(tool) {
+            // A new tool: the old attempt closes; the finger's presses open at once.
+            self.open = false;
+            if tool == ToolMode::Palpate {
+                self.start(tool);
+            }
         }
-        if self
-            .samples
-            .back()
-            .is_some_and(|last| last.time_s == sample.time_s)
-        {
+        let touches = row.events().any(|e| e == TraceEvent::SkinContact) || row.depth_mm > 0.0;
+        if !self.open && tool == ToolMode::Needle && touches {
+            self.start(tool);
+        }
+        if !self.open {
             return;
         }
-        self.samples.push_back(sample);
-        while self
-            .samples
-            .front()
-            .is_some_and(|f| sample.time_s - f.time_s > self.window_s)
-        {
-            self.samples.pop_front();
+        self.add(point);
+        for e in row.events() {
+            if let TraceEvent::Puncture(role) = e {
+                let peak = previous.map_or(point, |p| p.stronger(point));
+                self.pops.push((
+                    ForcePoint {
+                        depth_mm: point.depth_mm,
+                        ..peak
+                    },
+                    role.name().to_owned(),
+                ));
+            }
+        }
+        if row.events().any(|e| e == TraceEvent::Withdrawn) {
+            self.open = false;
         }
     }
 
-    /// Forgets everything.
+    /// Forgets everything (a new session).
     pub fn clear(&mut self) {
-        self.samples.clear();
+        *self = Self {
+            show_tissue: self.show_tissue,
+            ..Self::new()
+        };
     }
 
-    /// The samples, oldest first.
-    pub fn samples(&self) -> impl Iterator<Item = &ForceSample> {
-        self.samples.iter()
+    /// The newest row taken, in an attempt or not (what the device renders now).
+    pub fn latest(&self) -> Option<&TraceRow> {
+        self.latest.as_ref()
     }
 
-    /// Number of samples held.
+    /// The attempt's points, oldest first (the one being gathered last).
+    pub fn points(&self) -> impl Iterator<Item = &ForcePoint> {
+        self.points
+            .iter()
+            .chain(self.gathering.as_ref().map(|(p, _)| p))
+    }
+
+    /// Number of points held.
     pub fn len(&self) -> usize {
-        self.samples.len()
+        self.points.len() + usize::from(self.gathering.is_some())
     }
 
-    /// Whether there are none.
+    /// Whether no attempt is on show.
     pub fn is_empty(&self) -> bool {
-        self.samples.is_empty()
+        self.len() == 0
     }
 
-    /// Draws the plot, `height` points high.
-    pub fn show(&self, ui: &mut egui::Ui, height: f32) {
-        let (needle, finger): (Vec<[f64; 2]>, Vec<[f64; 2]>) = (
-            self.points(ToolMode::Needle),
-            self.points(ToolMode::Palpate),
+    /// Ticks each kept point stands for.
+    pub fn ticks_per_point(&self) -> u64 {
+        self.stride.max(1)
+    }
+
+    /// The pops of the attempt on show: where, the peak before, and the tissue entered.
+    pub fn pops(&self) -> impl Iterator<Item = &(ForcePoint, String)> {
+        self.pops.iter()
+    }
+
+    fn start(&mut self, tool: ToolMode) {
+        *self = Self {
+            show_tissue: self.show_tissue,
+            latest: self.latest,
+            previous: self.previous,
+            tool: Some(tool),
+            open: true,
+            ..Self::new()
+        };
+    }
+
+    fn add(&mut self, point: ForcePoint) {
+        let stride = self.ticks_per_point();
+        let (kept, n) = match self.gathering.take() {
+            Some((kept, n)) => (kept.stronger(point), n + 1),
+            None => (point, 1),
+        };
+        if n < stride {
+            self.gathering = Some((kept, n));
+            return;
+        }
+        self.points.push(kept);
+        if self.points.len() >= MAX_POINTS {
+            self.points = self
+                .points
+                .chunks(2)
+                .map(|pair| pair.iter().copied().fold(pair[0], ForcePoint::stronger))
+                .collect();
+            self.stride = stride * 2;
+        }
+    }
+
+    /// The force drawn for `p`.
+    fn shown(&self, p: &ForcePoint) -> f64 {
+        if self.show_tissue {
+            p.tissue_n
+        } else {
+            p.rendered_n
+        }
+    }
+
+    /// Draws the toggle and the plot, `height` points high.
+    pub fn show(&mut self, ui: &mut egui::Ui, height: f32) {
+        ui.checkbox(
+            &mut self.show_tissue,
+            "tissue force (before the device's limits)",
         );
-        let now = self.samples.back().map(|s| [s.depth_mm, s.force_n]);
-        let (max_depth, max_force) = self.samples.iter().fold((1.0f64, 1.0f64), |(d, f), s| {
-            (d.max(s.depth_mm), f.max(s.force_n))
+        let (name, colour) = match (self.show_tissue, self.tool) {
+            (true, _) => ("tissue", egui::Color32::from_rgb(200, 200, 200)),
+            (false, Some(ToolMode::Palpate)) => ("finger", egui::Color32::from_rgb(255, 170, 60)),
+            (false, _) => ("rendered", egui::Color32::from_rgb(90, 170, 255)),
+        };
+        let line: Vec<[f64; 2]> = self.points().map(|p| [p.depth_mm, self.shown(p)]).collect();
+        let pops: Vec<[f64; 2]> = self
+            .pops
+            .iter()
+            .map(|(p, _)| [p.depth_mm, self.shown(p)])
+            .collect();
+        let now = self
+            .open
+            .then(|| self.points().last().map(|p| [p.depth_mm, self.shown(p)]))
+            .flatten();
+        let (max_depth, max_force) = self.points().fold((1.0f64, 1.0f64), |(d, f), p| {
+            (d.max(p.depth_mm), f.max(self.shown(p)))
         });
         Plot::new("force_depth")
             .height(height)
@@ -132,8 +242,16 @@ impl ForcePlot {
             .allow_scroll(false)
             .legend(Legend::default().position(Corner::LeftTop))
             .show(ui, |plot| {
-                plot.line(Line::new("needle", needle).color(egui::Color32::from_rgb(90, 170, 255)));
-                plot.line(Line::new("finger", finger).color(egui::Color32::from_rgb(255, 170, 60)));
+                plot.line(Line::new(name, line).color(colour));
+                if !pops.is_empty() {
+                    plot.points(
+                        Points::new("pop", pops)
+                            .shape(MarkerShape::Down)
+                            .filled(true)
+                            .radius(5.0)
+                            .color(egui::Color32::from_rgb(240, 80, 60)),
+                    );
+                }
                 if let Some(p) = now {
                     plot.points(
                         Points::new("now", vec![p])
@@ -143,49 +261,101 @@ impl ForcePlot {
                 }
             });
     }
-
-    fn points(&self, mode: ToolMode) -> Vec<[f64; 2]> {
-        self.samples
-            .iter()
-            .filter(|s| s.mode == mode)
-            .map(|s| [s.depth_mm, s.force_n])
-            .collect()
-    }
 }
 
 #[cfg(test)]
 mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+    use clem_anatomy::TissueRole;
 
-    fn at(t: f64) -> ForceSample {
-        ForceSample {
-            time_s: t,
-            depth_mm: t,
-            force_n: 0.1 * t,
-            mode: ToolMode::Needle,
+    fn row(
+        tool: ToolMode,
+        depth_mm: f64,
+        rendered: f64,
+        events: [Option<TraceEvent>; 2],
+    ) -> TraceRow {
+        TraceRow {
+            time_s: 0.0,
+            tool: Some(tool),
+            depth_mm,
+            force_n: 2.0 * rendered,
+            rendered_force_n: rendered,
+            tissue: None,
+            events,
         }
     }
 
     #[test]
-    fn keeps_the_window_and_restarts_when_time_goes_back() {
-        let mut p = ForcePlot::new(2.0);
-        for i in 0..50 {
-            p.push(at(f64::from(i) * 0.1));
+    fn the_whole_attempt_is_kept_within_the_point_budget_with_its_peaks() {
+        let mut p = ForcePlot::new();
+        // Free needle rows before the contact are no attempt.
+        p.push(&row(ToolMode::Needle, 0.0, 0.0, [None, None]));
+        assert!(p.is_empty());
+        p.push(&row(
+            ToolMode::Needle,
+            0.0,
+            0.0,
+            [Some(TraceEvent::SkinContact), None],
+        ));
+        // 60 s at 1 kHz: the skin tents to a 2 N pop at 6 mm, then friction to 40 mm.
+        let ticks = 60_000;
+        let pop = 6_000;
+        for k in 1..ticks {
+            let depth = 40.0 * k as f64 / ticks as f64;
+            let (rendered, events) = match k {
+                k if k < pop => (2.0 * k as f64 / pop as f64, [None, None]),
+                k if k == pop => (0.3, [Some(TraceEvent::Puncture(TissueRole::Skin)), None]),
+                _ => (0.3, [None, None]),
+            };
+            p.push(&row(ToolMode::Needle, depth, rendered, events));
         }
-        let first = p.samples().next().unwrap().time_s;
-        assert!((4.9 - first) <= 2.0 + 1e-9 && first > 2.8, "{first}");
-        p.push(at(4.9));
-        p.push(ForceSample {
-            force_n: f64::NAN,
-            ..at(5.0)
-        });
-        assert_eq!(p.samples().last().unwrap().time_s, 4.9);
-        p.push(at(0.0));
+        assert!(
+            p.len() <= MAX_POINTS && p.len() > MAX_POINTS / 2,
+            "{}",
+            p.len()
+        );
+        assert!(p.ticks_per_point() >= 32, "{}", p.ticks_per_point());
+        let first = p.points().next().unwrap();
+        assert!(
+            first.depth_mm < 0.1,
+            "the attempt from its start: {first:?}"
+        );
+        let last = p.points().last().unwrap();
+        assert!(last.depth_mm > 39.9, "to the newest tick: {last:?}");
+        // The peak before the pop survives the decimation, and the pop is marked at it.
+        let peak = p.points().map(|q| q.rendered_n).fold(0.0, f64::max);
+        assert!(peak > 1.99, "{peak}");
+        let (at, tissue) = p.pops().next().unwrap();
+        assert!(
+            (at.rendered_n - 2.0).abs() < 1e-3 && tissue == "skin",
+            "{at:?}"
+        );
+        assert!((at.tissue_n - 2.0 * at.rendered_n).abs() < 1e-9);
+        // Withdrawn: the attempt stays on show until the next contact clears it.
+        p.push(&row(
+            ToolMode::Needle,
+            0.0,
+            0.0,
+            [Some(TraceEvent::Withdrawn), None],
+        ));
+        let shown = p.len();
+        p.push(&row(ToolMode::Needle, 0.0, 0.0, [None, None]));
+        assert_eq!(p.len(), shown);
+        p.push(&row(
+            ToolMode::Needle,
+            0.0,
+            0.0,
+            [Some(TraceEvent::SkinContact), None],
+        ));
         assert_eq!(p.len(), 1);
-        let s = Snapshot {
-            axial_n: -1.5,
-            ..Snapshot::default()
-        };
-        assert_eq!(ForceSample::from_snapshot(&s).force_n, 1.5);
+        assert_eq!(p.pops().count(), 0);
+        // The finger opens its own attempt.
+        p.push(&row(ToolMode::Palpate, 1.0, 0.5, [None, None]));
+        assert_eq!(p.len(), 1);
+        assert_eq!(p.latest().unwrap().rendered_force_n, 0.5);
+        p.show_tissue = true;
+        p.clear();
+        assert!(p.is_empty() && p.show_tissue && p.latest().is_none());
     }
 }

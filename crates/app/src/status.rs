@@ -7,38 +7,53 @@
 //! every tick from the servo's record channel into a [`DeviceMonitor`]: it tracks how long
 //! the device has sent no pose and keeps a trip on show for [`TRIP_HOLD_S`] after it cleared.
 
-use clem_haptics::{DeviceErrorKind, SafetyMode, ServoState};
+use clem_haptics::{DeviceErrorKind, PoseFault, SafetyMode, ServoState, TripCause};
 use std::fmt;
 
 /// How long a trip stays on show after the force came back, s.
 pub const TRIP_HOLD_S: f64 = 3.0;
 
-/// Why the servo's watchdog took the force away.
+/// Why the servo's watchdog took the force away, as the window says it: the servo's
+/// [`TripCause`] and, when the device failed, how.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TripCause {
-    /// The pose moved faster than a hand can.
-    PoseJump,
-    /// The pose was impossible: outside the workspace or not finite.
-    PoseFault,
-    /// The force field's own inputs went stale.
-    InputsStale,
-    /// The force field asked for a non-finite force.
-    NonFiniteForce,
-    /// The device failed (lost, I/O, a vendor fault).
-    Device(DeviceErrorKind),
-    /// The cause was not seen (the ticks that showed it were not received).
-    Watchdog,
+pub struct TripReason {
+    /// The cause seen on the tick that tripped; `None` when that tick was not received (the
+    /// window then says "watchdog").
+    pub cause: Option<TripCause>,
+    /// How the device failed, for [`TripCause::DeviceStale`] (lost, I/O, a vendor fault).
+    pub device_error: Option<DeviceErrorKind>,
 }
 
-impl fmt::Display for TripCause {
+impl TripReason {
+    /// A trip whose cause was not seen.
+    pub const WATCHDOG: Self = Self {
+        cause: None,
+        device_error: None,
+    };
+
+    /// A trip for `cause`.
+    pub fn of(cause: TripCause) -> Self {
+        Self {
+            cause: Some(cause),
+            device_error: None,
+        }
+    }
+}
+
+impl fmt::Display for TripReason {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Self::PoseJump => "pose jump",
-            Self::PoseFault => "pose outside the workspace or not finite",
-            Self::InputsStale => "simulation inputs stale",
-            Self::NonFiniteForce => "non-finite force",
-            Self::Device(kind) => device_error_text(*kind),
-            Self::Watchdog => "watchdog",
+        f.write_str(match self.cause {
+            Some(TripCause::PoseTooFast) => "pose jump",
+            Some(TripCause::PoseNonFinite | TripCause::PoseOutsideWorkspace) => {
+                "pose outside the workspace or not finite"
+            }
+            Some(TripCause::InputsStale) => "simulation inputs stale",
+            Some(TripCause::NonFiniteForce) => "non-finite force",
+            Some(TripCause::DeviceStale) => {
+                device_error_text(self.device_error.unwrap_or(DeviceErrorKind::Stale))
+            }
+            Some(TripCause::EmergencyStop) => "emergency stop",
+            None => "watchdog",
         })
     }
 }
@@ -73,7 +88,7 @@ pub enum DeviceStatus {
     /// The watchdog took the force away.
     Tripped {
         /// Why.
-        cause: TripCause,
+        cause: TripReason,
         /// How long ago the force came back, s (`None`: it has not yet).
         cleared_s: Option<f64>,
     },
@@ -131,18 +146,24 @@ impl fmt::Display for DeviceStatus {
 }
 
 /// The cause of a trip this state shows, if any (the device's own staleness aside).
-fn trip_cause(s: &ServoState) -> Option<TripCause> {
+fn trip_cause(s: &ServoState) -> Option<TripReason> {
     let i = &s.safety.inputs;
     if i.pose_jump {
-        Some(TripCause::PoseJump)
+        Some(TripReason::of(TripCause::PoseTooFast))
     } else if i.pose_fault {
-        Some(TripCause::PoseFault)
+        Some(TripReason::of(match s.pose_fault {
+            Some(PoseFault::NonFinite) => TripCause::PoseNonFinite,
+            _ => TripCause::PoseOutsideWorkspace,
+        }))
     } else if let Some(kind) = s.device_error.filter(|k| *k != DeviceErrorKind::Stale) {
-        Some(TripCause::Device(kind))
+        Some(TripReason {
+            cause: Some(TripCause::DeviceStale),
+            device_error: Some(kind),
+        })
     } else if i.inputs_stale {
-        Some(TripCause::InputsStale)
+        Some(TripReason::of(TripCause::InputsStale))
     } else if s.safety.non_finite_force {
-        Some(TripCause::NonFiniteForce)
+        Some(TripReason::of(TripCause::NonFiniteForce))
     } else {
         None
     }
@@ -150,7 +171,7 @@ fn trip_cause(s: &ServoState) -> Option<TripCause> {
 
 /// The status one published state shows on its own: the emergency stop first, then a stale
 /// device, then a trip with the cause seen on this tick (a ramp or hold whose cause was on an
-/// earlier tick is [`TripCause::Watchdog`]). A stale device's duration is unknown here
+/// earlier tick is [`TripReason::WATCHDOG`]). A stale device's duration is unknown here
 /// (`for_s: None`); [`DeviceMonitor`] knows it.
 pub fn device_status(s: &ServoState) -> DeviceStatus {
     let i = &s.safety.inputs;
@@ -169,7 +190,7 @@ pub fn device_status(s: &ServoState) -> DeviceStatus {
             cleared_s: None,
         },
         (false, None, SafetyMode::RampingDown | SafetyMode::Stopped) => DeviceStatus::Tripped {
-            cause: TripCause::Watchdog,
+            cause: TripReason::WATCHDOG,
             cleared_s: None,
         },
         (false, None, SafetyMode::FadingIn) => DeviceStatus::FadingIn,
@@ -186,7 +207,7 @@ pub struct DeviceMonitor {
     /// Servo time of the latest state with a fresh pose, s.
     last_fresh_s: Option<f64>,
     /// The latest trip's cause, and the servo time the force came back (`None`: not yet).
-    trip: Option<(TripCause, Option<f64>)>,
+    trip: Option<(TripReason, Option<f64>)>,
 }
 
 impl DeviceMonitor {
@@ -214,8 +235,8 @@ impl DeviceMonitor {
         match device_status(s) {
             DeviceStatus::Tripped { cause, .. } => {
                 // A ramp or hold whose cause was seen on an earlier tick keeps that cause.
-                let known = matches!(self.trip, Some((c, None)) if c != TripCause::Watchdog);
-                if cause != TripCause::Watchdog || !known {
+                let known = matches!(self.trip, Some((c, None)) if c.cause.is_some());
+                if cause.cause.is_some() || !known {
                     self.trip = Some((cause, None));
                 }
             }

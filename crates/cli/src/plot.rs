@@ -28,11 +28,11 @@ const SIZE: (u32, u32) = (1200, 900);
 /// Height of the upper (profile) panel, pixels; the residual panel takes the rest.
 const PROFILE_PANEL_PX: u32 = 590;
 /// The font family the plots use; registered from the bundled font.
-const FONT: &str = "sans-serif";
+pub(crate) const FONT: &str = "sans-serif";
 /// Font sizes, pixels: title, axis descriptions, tick labels and legend.
-const TITLE_PX: u32 = 30;
-const AXIS_DESC_PX: u32 = 24;
-const LABEL_PX: u32 = 20;
+pub(crate) const TITLE_PX: u32 = 30;
+pub(crate) const AXIS_DESC_PX: u32 = 24;
+pub(crate) const LABEL_PX: u32 = 20;
 /// Width of the y-label area of both panels, so their x axes line up.
 const Y_LABEL_AREA_PX: u32 = 100;
 /// The colours of the curves, in order (the "tab10" palette, which stays distinct in print
@@ -53,7 +53,7 @@ const CURVE_COLOURS: [RGBColor; 10] = [
 const MEASURED_COLOUR: RGBColor = RGBColor(0, 0, 0);
 
 /// The colour of curve `index`.
-fn curve_colour(index: usize) -> RGBColor {
+pub(crate) fn curve_colour(index: usize) -> RGBColor {
     CURVE_COLOURS[index % CURVE_COLOURS.len()]
 }
 
@@ -71,6 +71,41 @@ pub fn plot_fit(
     measured: &[(f64, f64)],
     curves: &[FitCurve],
 ) -> Result<()> {
+    let shown = path.display();
+    let folder = png_folder(path)?;
+    let ranges = Ranges::of(measured, curves)
+        .ok_or_else(|| anyhow!("cannot plot {shown}: no finite points to draw"))?;
+    if !ranges.is_drawable() {
+        bail!("cannot plot {shown}: the values are too large to draw (beyond ±1e300)");
+    }
+    register_font()?;
+    write_via_temp(path, &folder, |temp| {
+        draw(temp, &shown, title, measured, curves, &ranges)
+    })
+}
+
+/// Runs `draw` on a temporary `.png` name in `folder` and renames the result to `path`, so a
+/// failure leaves `path` as it was (and removes the temporary file).
+pub(crate) fn write_via_temp(
+    path: &Path,
+    folder: &Path,
+    draw: impl FnOnce(&Path) -> Result<()>,
+) -> Result<()> {
+    let temp = temp_path(path, folder);
+    let drawn = draw(&temp);
+    let renamed = drawn.and_then(|()| {
+        std::fs::rename(&temp, path).map_err(|e| anyhow!("cannot write {}: {e}", path.display()))
+    });
+    if renamed.is_err() {
+        // Best effort: the temporary file is ours and incomplete.
+        let _ = std::fs::remove_file(&temp);
+    }
+    renamed
+}
+
+/// The folder a plot `path` is written in, or why it cannot be: `path` must end in `.png`,
+/// not be a folder, and lie in a folder that exists.
+pub(crate) fn png_folder(path: &Path) -> Result<PathBuf> {
     let shown = path.display();
     let is_png = path
         .extension()
@@ -92,27 +127,11 @@ pub fn plot_fit(
             folder.display()
         );
     }
-    let ranges = Ranges::of(measured, curves)
-        .ok_or_else(|| anyhow!("cannot plot {shown}: no finite points to draw"))?;
-    if !ranges.is_drawable() {
-        bail!("cannot plot {shown}: the values are too large to draw (beyond ±1e300)");
-    }
-    register_font()?;
-
-    let temp = temp_path(path, &folder);
-    let drawn = draw(&temp, &shown, title, measured, curves, &ranges);
-    let renamed = drawn.and_then(|()| {
-        std::fs::rename(&temp, path).map_err(|e| anyhow!("cannot write {shown}: {e}"))
-    });
-    if renamed.is_err() {
-        // Best effort: the temporary file is ours and incomplete.
-        let _ = std::fs::remove_file(&temp);
-    }
-    renamed
+    Ok(folder)
 }
 
 /// Registers the bundled font with plotters, once per process.
-fn register_font() -> Result<()> {
+pub(crate) fn register_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         let bytes: &'static [u8] = include_bytes!("../assets/DejaVuSans.ttf");
@@ -206,7 +225,7 @@ fn finite(points: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {
 }
 
 /// The smallest and largest value, or `None` for none.
-fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
+pub(crate) fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
     values.fold(None, |acc, v| match acc {
         None => Some((v, v)),
         Some((lo, hi)) => Some((lo.min(v), hi.max(v))),
@@ -214,7 +233,7 @@ fn min_max(values: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
 }
 
 /// `[lo, hi]` widened by `fraction` of its span on each side (by `fallback` when it is empty).
-fn pad(lo: f64, hi: f64, fraction: f64, fallback: f64) -> (f64, f64) {
+pub(crate) fn pad(lo: f64, hi: f64, fraction: f64, fallback: f64) -> (f64, f64) {
     let span = hi - lo;
     let margin = if span > 0.0 {
         span * fraction
@@ -226,7 +245,7 @@ fn pad(lo: f64, hi: f64, fraction: f64, fallback: f64) -> (f64, f64) {
 
 /// A tick label: `value` rounded finely enough for any tick spacing plotters picks on an axis
 /// of length `span` (at most 20 ticks), without trailing zeros, and never "-0".
-fn tick_label(value: f64, span: f64) -> String {
+pub(crate) fn tick_label(value: f64, span: f64) -> String {
     let finest_step = span / 20.0;
     let decimals = if finest_step > 0.0 && finest_step.is_finite() {
         (-finest_step.log10().floor()).clamp(0.0, 10.0) as usize
@@ -440,7 +459,7 @@ fn draw_residuals(
 }
 
 /// `text` with runs of whitespace (newlines included) squeezed to single spaces.
-fn one_line(text: &str) -> String {
+pub(crate) fn one_line(text: &str) -> String {
     text.split_whitespace().collect::<Vec<_>>().join(" ")
 }
 

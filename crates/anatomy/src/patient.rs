@@ -1,0 +1,1079 @@
+//! The patient generator: a different upper chest for every seed, shaped like a chest and
+//! drawn from published subclavian anatomy, with its landmarks placed on the anatomy and its
+//! measurements taken on the generated geometry.
+//!
+//! **Frame.** Patient LPS millimetres (x to the patient's left, y posterior, z superior), the
+//! origin at the sternal notch's level on the midline. A right-sided patient is built with the
+//! procedure side at negative x; a left-sided one is its mirror image in x, except where the
+//! two sides differ (below). The modelled region spans the midline, the procedure side's neck
+//! base, shoulder and upper chest: x ∈ [−185, 60] (right; mirrored for the left),
+//! y ∈ [−45, 150], z ∈ [−130, 60] mm. Its cut faces (back, sides, top and bottom) are planes
+//! seen edge-on from the front.
+//!
+//! **Body.** The skin is a height field y = S(x, z) (the body is everything behind it): an
+//! elliptic torso across the chest (half width 170 mm + 3 mm per BMI unit above 25, depth
+//! 100 mm; chosen for an adult upper chest), tilted forward below the notch (0.15 mm/mm,
+//! chosen), receding 30 mm above the clavicles into the neck base and the supraclavicular
+//! fossae (chosen), with a ridge over each clavicle (the skin follows the bone's S-curve) and
+//! the suprasternal notch a dip between the clavicular heads (4 mm, chosen). The depth below
+//! the skin is the analytic first-order distance `(y − S) / |∇(y − S)|`, the approach of the
+//! phantom's skin, so no surface has voxel terraces.
+//!
+//! **Layers** below the skin, by depth: skin 2 mm (typical of the chest, Gray's Anatomy),
+//! subcutaneous fat rising with BMI (3 mm at BMI 18, +0.6 mm per BMI unit, ±1.5 mm; chosen:
+//! subcutaneous fat is known to thicken with BMI, no single published slope for the
+//! infraclavicular site was at hand), pectoralis major (below the clavicle) and minor
+//! (lateral), the chest wall with ribs 1–3 (flat bands 14 × 7 mm, chosen) and the
+//! intercostal muscles between them (labelled muscle), the lung inside the cage whose pleural
+//! dome rises above the first rib behind the clavicle's medial third (2–3 cm above the
+//! clavicle, Moore's Clinically Oriented Anatomy).
+//!
+//! **Drawn from published distributions** (Roger et al. 2017, ultrasound in volunteers, as
+//! quoted in issue 12): subclavian vein depth 20 ± 6 mm (the vein's wall below the skin;
+//! the part the fat's BMI dependence does not explain is drawn as the muscle cover),
+//! transverse diameter 9 ± 2 mm, vein-to-pleura 6 ± 2 mm; the axillary vein (the lateral
+//! continuation) 10 ± 2 mm across, 1 mm deeper. The artery lies posterior and superior to the
+//! vein (Gray's Anatomy), its lumen 7 ± 1 mm (chosen: adult subclavian artery), the walls
+//! 8 ± 2 mm apart (chosen: the anterior scalene between them). The clavicle is 145 ± 10 mm
+//! long and 12 ± 1 mm thick (chosen, adult), its medial two thirds convex forward and the
+//! lateral third concave (Gray's Anatomy); the subclavius keeps the vein 7 ± 1.5 mm below
+//! its lower surface (chosen). BMI, when not given, is drawn from 25 ± 4 (17–40; chosen,
+//! adult population). Every draw is truncated to a plausible range.
+//!
+//! **Left and right differ** (Gray's Anatomy): on the right the brachiocephalic vein is short
+//! and runs almost vertically behind the sternoclavicular joint, on the left it is longer and
+//! crosses the midline obliquely behind the manubrium; the right subclavian artery rises from
+//! the brachiocephalic trunk behind the sternoclavicular joint, the left from the aortic arch,
+//! deeper and more vertical.
+//!
+//! **Landmarks** are placed by walking straight lines through the anatomy
+//! ([`first_reached`]): a patient where one cannot be placed, where the vein is not clear of
+//! bone, or where a needle overshooting the vein's back wall on the textbook line would not
+//! reach the lung within [`OVERSHOOT_TO_LUNG_MM`], is rejected and redrawn from the same
+//! seed's stream; the number of redraws is reported.
+//!
+//! **Measurements** ([`Measurements`]) are taken on the generated geometry: the skin's and
+//! vessels' surfaces, the lung's boundary and the labels, never the drawn numbers.
+
+use crate::AnatomyError;
+use crate::phantom::{
+    LABEL_AIR, LABEL_ARTERY, LABEL_CLAVICLE, LABEL_FAT, LABEL_FIRST_RIB, LABEL_LUNG, LABEL_MUSCLE,
+    LABEL_SKIN, LABEL_VEIN, nearest_on_polyline, skin_point_over,
+};
+use crate::rng::Rng;
+use crate::scene::landmark;
+use clem_geom::{DVec3, Volume};
+use rayon::prelude::*;
+
+/// Which side the procedure is on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Side {
+    /// The patient's right (negative x).
+    #[default]
+    Right,
+    /// The patient's left (positive x).
+    Left,
+}
+
+impl Side {
+    /// `right` or `left`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Side::Right => "right",
+            Side::Left => "left",
+        }
+    }
+
+    /// Parses `right` or `left`.
+    pub fn parse(text: &str) -> Result<Side, AnatomyError> {
+        match text {
+            "right" => Ok(Side::Right),
+            "left" => Ok(Side::Left),
+            other => Err(AnatomyError::BadOption(format!(
+                "side must be right or left, got '{other}'"
+            ))),
+        }
+    }
+}
+
+/// What to generate.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PatientOptions {
+    /// The seed: the same seed gives the same patient.
+    pub seed: u64,
+    /// Body mass index, kg/m² (17–45); drawn when `None`.
+    pub bmi: Option<f64>,
+    /// The procedure side.
+    pub side: Side,
+}
+
+/// The numbers drawn for one patient (mm unless named otherwise). What the patient's anatomy
+/// measures is [`Measurements`]; these are the generator's inputs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PatientParams {
+    /// Body mass index, kg/m².
+    pub bmi: f64,
+    /// Subcutaneous fat thickness, mm.
+    pub fat_mm: f64,
+    /// Depth of the subclavian vein's wall below the skin, mm.
+    pub vein_depth_mm: f64,
+    /// Subclavian vein diameter, mm.
+    pub vein_diameter_mm: f64,
+    /// Axillary vein diameter, mm.
+    pub axillary_diameter_mm: f64,
+    /// Gap between the vein's wall and the lung, mm.
+    pub vein_pleura_mm: f64,
+    /// Subclavian artery diameter, mm.
+    pub artery_diameter_mm: f64,
+    /// Gap between the artery's and the vein's walls, mm.
+    pub artery_vein_gap_mm: f64,
+    /// Clavicle length (sternoclavicular to acromioclavicular joint), mm.
+    pub clavicle_length_mm: f64,
+    /// Clavicle diameter, mm.
+    pub clavicle_diameter_mm: f64,
+    /// Gap between the clavicle's lower surface and the vein (the subclavius), mm.
+    pub subclavius_mm: f64,
+    /// The insertion site's distance below the clavicle's lower edge, mm.
+    pub insertion_below_mm: f64,
+    /// Height of the pleural dome's top above the clavicle's axis, mm.
+    pub dome_above_clavicle_mm: f64,
+}
+
+/// The anatomy measured on the generated geometry, mm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurements {
+    /// Shortest distance from the skin within 30 mm of the insertion site to the vein.
+    pub vein_depth_mm: f64,
+    /// The vein's equivalent diameter (√(4A/π) of its cross-section at the vein target,
+    /// perpendicular to its axis).
+    pub vein_diameter_mm: f64,
+    /// Shortest distance between the vein and the lung (the vein's wall within 30 mm of the
+    /// vein target, the lung's boundary within 40 mm of it).
+    pub vein_pleura_mm: f64,
+    /// Shortest distance between the artery's and the vein's walls (the vein's within 30 mm of
+    /// the vein target).
+    pub artery_vein_gap_mm: f64,
+    /// Fat thickness at the insertion site, along the skin's inward normal.
+    pub fat_thickness_mm: f64,
+}
+
+/// A generated patient: its drawn numbers, its landmarks and measurements, and its anatomy
+/// as a label function ([`Patient::label_at`]) and a body distance ([`Patient::depth_mm`]).
+#[derive(Debug, Clone)]
+pub struct Patient {
+    /// What was asked.
+    pub options: PatientOptions,
+    /// What was drawn (for the patient that was kept).
+    pub params: PatientParams,
+    /// How many drawn patients were rejected before this one.
+    pub redraws: u32,
+    /// The landmarks, LPS mm: every one of [`landmark::ALL`].
+    pub landmarks: Vec<(String, DVec3)>,
+    /// The measured anatomy.
+    pub measurements: Measurements,
+    body: Body,
+}
+
+/// Skin thickness, mm (Gray's Anatomy: 1–3 mm on the chest).
+pub const SKIN_MM: f64 = 2.0;
+/// How far past the vein's back wall the textbook line must reach the lung, mm (issue 12).
+pub const OVERSHOOT_TO_LUNG_MM: f64 = 30.0;
+/// Drawn patients tried per seed before giving up.
+pub const MAX_DRAWS: u32 = 50;
+/// The modelled box for a right-sided patient, mm: min and max corners (mirrored in x for a
+/// left-sided one).
+const BOX_MIN_MM: [f64; 3] = [-185.0, -45.0, -130.0];
+/// The box's maximum corner, mm.
+const BOX_MAX_MM: [f64; 3] = [60.0, 150.0, 60.0];
+/// Depth of the torso's ellipse (front to its centre), mm (chosen).
+const TORSO_DEPTH_MM: f64 = 100.0;
+/// Forward tilt of the chest below the notch, mm per mm of height (chosen).
+const CHEST_TILT: f64 = 0.15;
+/// How far the neck base and supraclavicular fossae lie behind the clavicles, mm (chosen).
+const NECK_RECESS_MM: f64 = 30.0;
+/// Depth of the suprasternal notch's dip, mm (chosen).
+const NOTCH_DIP_MM: f64 = 4.0;
+/// Half-height and half-width of a rib's flat cross-section, mm (chosen).
+const RIB_HALF_MM: [f64; 2] = [3.5, 7.0];
+/// Thickness of the pectoralis minor where it lies (lateral of x = −75), mm (chosen).
+const PECTORALIS_MINOR_MM: f64 = 8.0;
+/// The lung's ellipsoid semi-axes, mm (chosen: an adult upper lobe).
+const LUNG_SEMI_MM: [f64; 3] = [45.0, 45.0, 110.0];
+/// Clearance kept around a landmark's needle path, mm (meshes are smoothed, needles wander).
+const PATH_CLEARANCE_MM: f64 = 2.0;
+/// Medial end of the clavicle's axis (the sternoclavicular joint), |x| mm (chosen).
+const CLAVICLE_MEDIAL_X_MM: f64 = 20.0;
+
+/// An axis-aligned box a structure lies in (grown by a margin): points outside it are not
+/// tested against the structure, which keeps the label function cheap.
+#[derive(Debug, Clone, Copy)]
+struct Reach {
+    lo: DVec3,
+    hi: DVec3,
+}
+
+impl Reach {
+    /// The box that reaches everything.
+    const ALL: Reach = Reach {
+        lo: DVec3::splat(f64::NEG_INFINITY),
+        hi: DVec3::splat(f64::INFINITY),
+    };
+
+    /// The box of `points` grown by `margin` mm.
+    fn of(points: impl Iterator<Item = DVec3>, margin: f64) -> Reach {
+        let (lo, hi) = points.fold(
+            (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY)),
+            |(lo, hi), p| (lo.min(p), hi.max(p)),
+        );
+        Reach {
+            lo: lo - DVec3::splat(margin),
+            hi: hi + DVec3::splat(margin),
+        }
+    }
+
+    fn holds(&self, p: DVec3) -> bool {
+        p.cmpge(self.lo).all() && p.cmple(self.hi).all()
+    }
+}
+
+/// A tube: a polyline with a radius per knot.
+#[derive(Debug, Clone, Default)]
+struct Tube {
+    knots: Vec<(DVec3, f64)>,
+}
+
+impl Tube {
+    /// Signed distance from the tube's wall (negative inside), mm, with the axis point.
+    fn distance(&self, p: DVec3) -> f64 {
+        self.knots
+            .windows(2)
+            .map(|w| {
+                let ((a, ra), (b, rb)) = (w[0], w[1]);
+                let ab = b - a;
+                let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+                (p - (a + ab * t)).length() - (ra + (rb - ra) * t)
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    fn axis(&self) -> Vec<DVec3> {
+        self.knots.iter().map(|k| k.0).collect()
+    }
+
+    /// Points on the wall of the part of the tube within `reach` of `centre`: every 0.5 mm
+    /// along the axis, 32 around.
+    fn wall_points(&self, centre: DVec3, reach: f64) -> Vec<DVec3> {
+        let mut out = Vec::new();
+        for w in self.knots.windows(2) {
+            let ((a, ra), (b, rb)) = (w[0], w[1]);
+            let len = a.distance(b);
+            let Some(dir) = (b - a).try_normalize() else {
+                continue;
+            };
+            let (u, v) = dir.any_orthonormal_pair();
+            let steps = (len / 0.5).ceil().max(1.0) as usize;
+            for s in 0..=steps {
+                let t = s as f64 / steps as f64;
+                let c = a + (b - a) * t;
+                if c.distance(centre) > reach {
+                    continue;
+                }
+                let r = ra + (rb - ra) * t;
+                for k in 0..32 {
+                    let phi = f64::from(k) * std::f64::consts::TAU / 32.0;
+                    out.push(c + (u * phi.cos() + v * phi.sin()) * r);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The anatomy of one patient in the right-sided frame (procedure side at negative x).
+#[derive(Debug, Clone)]
+struct Body {
+    torso_half_width: f64,
+    fat: f64,
+    pectoralis: f64,
+    clavicle_length: f64,
+    clavicle_radius: f64,
+    clavicle_cover: f64,
+    clavicle: Vec<DVec3>,
+    ribs: [Vec<DVec3>; 3],
+    vein: Tube,
+    artery: Tube,
+    lung_centre: DVec3,
+    /// Where the clavicle, the ribs, the vein and the artery lie.
+    reach: [Reach; 6],
+}
+
+fn smoothstep(lo: f64, hi: f64, x: f64) -> f64 {
+    let t = ((x - lo) / (hi - lo)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
+}
+
+impl Body {
+    /// Height of the clavicle's axis at |x| = `u` mm (rising laterally, Gray's Anatomy:
+    /// the acromial end lies higher than the sternal end; 0.12 mm/mm chosen).
+    fn clavicle_z(&self, u: f64) -> f64 {
+        -2.0 + 0.12 * (u - CLAVICLE_MEDIAL_X_MM).max(0.0)
+    }
+
+    /// The clavicle's S-curve at |x| = `u`: how far forward of its mean line it lies, mm
+    /// (the medial two thirds convex forward, the lateral third concave; 5 mm chosen).
+    fn clavicle_bow(&self, u: f64) -> f64 {
+        let t = ((u - CLAVICLE_MEDIAL_X_MM) / self.clavicle_length).clamp(0.0, 1.0);
+        if t < 2.0 / 3.0 {
+            5.0 * (std::f64::consts::PI * t * 1.5).sin()
+        } else {
+            -3.0 * (std::f64::consts::PI * (t - 2.0 / 3.0) * 3.0).sin()
+        }
+    }
+
+    /// The skin without the clavicles' ridges.
+    fn skin_base(&self, x: f64, z: f64) -> f64 {
+        let u = x.abs();
+        let w = (u / self.torso_half_width).min(0.995);
+        let torso = TORSO_DEPTH_MM * (1.0 - (1.0 - w * w).sqrt());
+        // Forward below the notch (smoothly from 10 mm down).
+        let below = -z - 10.0;
+        let tilt = -CHEST_TILT * (below + (below * below + 100.0).sqrt()) / 2.0;
+        let zc = self.clavicle_z(u.max(CLAVICLE_MEDIAL_X_MM));
+        let neck = NECK_RECESS_MM * smoothstep(zc + 2.0, zc + 40.0, z);
+        let notch =
+            NOTCH_DIP_MM * (-(x / 12.0).powi(2) / 2.0 - ((z - 2.0) / 10.0).powi(2) / 2.0).exp();
+        torso + tilt + neck + notch
+    }
+
+    /// How far the skin stands out over the clavicle at |x| = `u` (follows the S-curve), mm.
+    fn ridge(&self, u: f64) -> f64 {
+        let ends = smoothstep(CLAVICLE_MEDIAL_X_MM - 6.0, CLAVICLE_MEDIAL_X_MM + 4.0, u)
+            * (1.0
+                - smoothstep(
+                    CLAVICLE_MEDIAL_X_MM + self.clavicle_length - 10.0,
+                    CLAVICLE_MEDIAL_X_MM + self.clavicle_length + 10.0,
+                    u,
+                ));
+        (4.0 + 0.6 * self.clavicle_bow(u)).max(0.0) * ends
+    }
+
+    /// The skin: y of the body's front surface at (x, z), mm.
+    fn skin(&self, x: f64, z: f64) -> f64 {
+        let u = x.abs();
+        let zc = self.clavicle_z(u);
+        let width = self.clavicle_radius + 4.0;
+        self.skin_base(x, z) - self.ridge(u) * (-((z - zc) / width).powi(2) / 2.0).exp()
+    }
+
+    /// Depth below the skin, mm (negative outside), to first order.
+    fn depth(&self, p: DVec3) -> f64 {
+        const H: f64 = 0.25;
+        let s = self.skin(p.x, p.z);
+        let sx = (self.skin(p.x + H, p.z) - self.skin(p.x - H, p.z)) / (2.0 * H);
+        let sz = (self.skin(p.x, p.z + H) - self.skin(p.x, p.z - H)) / (2.0 * H);
+        (p.y - s) / (1.0 + sx * sx + sz * sz).sqrt()
+    }
+
+    /// The point `depth` mm behind the skin at (x, z), along y.
+    fn under(&self, x: f64, z: f64, depth: f64) -> DVec3 {
+        DVec3::new(x, self.skin(x, z) + depth, z)
+    }
+
+    /// Depth of the chest wall's outer surface (the ribs' front) below the skin, mm.
+    fn wall_depth(&self, x: f64) -> f64 {
+        SKIN_MM + self.fat + self.pectoralis + PECTORALIS_MINOR_MM * smoothstep(60.0, 90.0, x.abs())
+    }
+
+    fn lung_inside_mm(&self, p: DVec3) -> f64 {
+        let a = DVec3::from_array(LUNG_SEMI_MM);
+        let q = (p - self.lung_centre) / a;
+        let radius = q.length();
+        let grad = ((p - self.lung_centre) / (a * a)).length() / radius.max(1e-9);
+        if grad < 1e-12 {
+            return a.min_element();
+        }
+        (1.0 - radius) / grad
+    }
+
+    /// The label at `p` in the right-sided frame.
+    fn label(&self, p: DVec3) -> u8 {
+        let depth = self.depth(p);
+        if depth < 0.0 {
+            return LABEL_AIR;
+        }
+        if depth < SKIN_MM {
+            return LABEL_SKIN;
+        }
+        // The skeleton on both sides of the midline.
+        let m = DVec3::new(-p.x.abs(), p.y, p.z);
+        let [clavicle, rib1, rib2, rib3, vein, artery] = self.reach;
+        if clavicle.holds(m)
+            && crate::phantom::polyline_distance_to(m, &self.clavicle) <= self.clavicle_radius
+        {
+            return LABEL_CLAVICLE;
+        }
+        if [rib1, rib2, rib3]
+            .iter()
+            .zip(&self.ribs)
+            .any(|(reach, rib)| reach.holds(m) && band_distance(m, rib) <= 1.0)
+        {
+            return LABEL_FIRST_RIB;
+        }
+        if p.x < 25.0 {
+            if vein.holds(p) && self.vein.distance(p) <= 0.0 {
+                return LABEL_VEIN;
+            }
+            if artery.holds(p) && self.artery.distance(p) <= 0.0 {
+                return LABEL_ARTERY;
+            }
+            if p.x < 0.0
+                && self.lung_inside_mm(p) >= 0.0
+                && depth >= self.wall_depth(p.x) + 2.0 * RIB_HALF_MM[0] + 1.0
+            {
+                return LABEL_LUNG;
+            }
+        }
+        if depth < SKIN_MM + self.fat {
+            return LABEL_FAT;
+        }
+        LABEL_MUSCLE
+    }
+}
+
+/// Scaled distance (1 on the surface) from `p` to a flat band of [`RIB_HALF_MM`] along a
+/// polyline (the vertical offset against the half height, the horizontal one against the
+/// half width).
+fn band_distance(p: DVec3, line: &[DVec3]) -> f64 {
+    line.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            let d = p - (a + ab * t);
+            let horizontal = (d.x * d.x + d.y * d.y).sqrt();
+            ((d.z / RIB_HALF_MM[0]).powi(2) + (horizontal / RIB_HALF_MM[1]).powi(2)).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Draws one patient's numbers.
+fn draw(rng: &mut Rng, bmi: Option<f64>) -> PatientParams {
+    let bmi = bmi.unwrap_or_else(|| rng.normal(25.0, 4.0, 17.0, 40.0));
+    let fat_mm = (3.0 + 0.6 * (bmi - 18.0) + rng.normal(0.0, 1.5, -3.0, 3.0)).max(1.5);
+    // The vein's depth: 20 ± 6 mm over the population (Roger et al. 2017). The fat explains
+    // part of its spread (BMI sd 4 × 0.6 and ±1.5 mm: about 2.9 mm); the muscle cover over
+    // the vein is drawn for the rest, 9.5 ± 6 mm truncated at 3 mm (chosen so that the
+    // measured depths of the kept patients match the published mean and spread: the
+    // truncation raises the mean by about 1 mm and narrows the spread, and patients whose
+    // shallow vein leaves no clear needle path are redrawn).
+    let cover = rng.normal(9.5, 6.0, 3.0, 30.0);
+    PatientParams {
+        bmi,
+        fat_mm,
+        vein_depth_mm: SKIN_MM + fat_mm + cover,
+        vein_diameter_mm: rng.normal(9.0, 2.0, 5.0, 14.0),
+        axillary_diameter_mm: rng.normal(10.0, 2.0, 6.0, 15.0),
+        vein_pleura_mm: rng.normal(6.0, 2.0, 2.0, 12.0),
+        artery_diameter_mm: rng.normal(7.0, 1.0, 5.0, 9.5),
+        artery_vein_gap_mm: rng.normal(8.0, 2.0, 4.0, 14.0),
+        clavicle_length_mm: rng.normal(145.0, 10.0, 125.0, 165.0),
+        clavicle_diameter_mm: rng.normal(12.0, 1.0, 10.0, 14.0),
+        subclavius_mm: rng.normal(7.0, 1.5, 5.5, 10.0),
+        insertion_below_mm: rng.uniform(10.0, 20.0),
+        dome_above_clavicle_mm: rng.uniform(20.0, 30.0),
+    }
+}
+
+/// Builds the body from drawn numbers; `None` when the pieces do not fit together (the vein
+/// not clear of bone, the lung not placeable at the drawn gap).
+fn build(params: &PatientParams, side: Side) -> Option<Body> {
+    let clavicle_radius = params.clavicle_diameter_mm / 2.0;
+    let mut body = Body {
+        torso_half_width: (170.0 + 3.0 * (params.bmi - 25.0)).clamp(150.0, 215.0),
+        fat: params.fat_mm,
+        pectoralis: 0.0,
+        clavicle_length: params.clavicle_length_mm,
+        clavicle_radius,
+        // Skin, half the fat (it thins over the bone, chosen) and 2 mm of periosteum and
+        // platysma over the clavicle (chosen).
+        clavicle_cover: SKIN_MM + 0.5 * params.fat_mm + 2.0,
+        clavicle: Vec::new(),
+        ribs: [Vec::new(), Vec::new(), Vec::new()],
+        vein: Tube::default(),
+        artery: Tube::default(),
+        lung_centre: DVec3::ZERO,
+        reach: [Reach::ALL; 6],
+    };
+    body.clavicle = (0..=16)
+        .map(|n| {
+            let u = CLAVICLE_MEDIAL_X_MM + params.clavicle_length_mm * f64::from(n) / 16.0;
+            let z = body.clavicle_z(u);
+            // The centre behind the ridge's top by the cover and the radius.
+            let top = body.skin_base(-u, z) - body.ridge(u);
+            DVec3::new(-u, top + body.clavicle_cover + clavicle_radius, z)
+        })
+        .collect();
+    // The pectoralis major: what the drawn vein depth leaves under the fat (at least 4 mm),
+    // less the subclavius and clavipectoral fascia in front of the vein (3 mm, chosen).
+    body.pectoralis = (params.vein_depth_mm - SKIN_MM - params.fat_mm - 3.0).max(4.0);
+    // The vein: the subclavian under the clavicle's medial and middle thirds, the vein's wall
+    // `vein_depth_mm` below the skin, its top `subclavius_mm` below the clavicle's lower
+    // surface; the axillary vein laterally, descending; the brachiocephalic vein medially.
+    let r_v = params.vein_diameter_mm / 2.0;
+    let r_ax = params.axillary_diameter_mm / 2.0;
+    let vein_at = |x: f64, depth: f64, r: f64, dz: f64| {
+        let u = x.abs();
+        let z = body.clavicle_z(u) - clavicle_radius - params.subclavius_mm - r + dz;
+        let s = body.under(x, z, 0.0);
+        // Along the skin's inward normal.
+        let n = DVec3::new(
+            -(body.skin(x + 0.25, z) - body.skin(x - 0.25, z)) / 0.5,
+            1.0,
+            -(body.skin(x, z + 0.25) - body.skin(x, z - 0.25)) / 0.5,
+        )
+        .normalize();
+        (s + n * (depth + r), r)
+    };
+    let d = params.vein_depth_mm;
+    let l = params.clavicle_length_mm;
+    let mut vein = match side {
+        Side::Right => vec![
+            vein_at(-12.0, d + 18.0, r_v, -60.0),
+            vein_at(-16.0, d + 12.0, r_v, -30.0),
+            vein_at(-24.0, d + 6.0, r_v, -6.0),
+        ],
+        Side::Left => vec![
+            vein_at(15.0, d + 18.0, r_v, -28.0),
+            vein_at(-4.0, d + 12.0, r_v, -14.0),
+            vein_at(-24.0, d + 5.0, r_v, -4.0),
+        ],
+    };
+    for x in [-35.0, -50.0, -65.0, -80.0, -95.0] {
+        vein.push(vein_at(x, d, r_v, 0.0));
+    }
+    let lateral = -(CLAVICLE_MEDIAL_X_MM + l);
+    vein.push(vein_at(-110.0, d + 1.0, r_ax, -6.0));
+    vein.push(vein_at(lateral.max(-180.0), d + 1.0, r_ax, -30.0));
+    body.vein = Tube { knots: vein };
+    // The vein must clear the clavicle (the subclavius between them).
+    let clear_of_clavicle = body.vein.knots.iter().all(|(c, r)| {
+        crate::phantom::polyline_distance_to(*c, &body.clavicle) - clavicle_radius - r >= 1.5
+    });
+    if !clear_of_clavicle {
+        return None;
+    }
+    // Rib 1: under the subclavian vein (it lies on the rib's upper surface), from the
+    // manubrium to the rib's lateral border, then back towards T1. Ribs 2 and 3: on the chest
+    // wall, their anterior ends 50 and 80 mm below the notch, rising laterally (chosen).
+    let mut rib1 = vec![{
+        let (c, r) = body.vein.knots[3];
+        DVec3::new(-26.0, c.y - 6.0, c.z - r - RIB_HALF_MM[0] - 8.0)
+    }];
+    for &(c, r) in &body.vein.knots[3..8] {
+        rib1.push(c + DVec3::new(0.0, 4.0, -(r + RIB_HALF_MM[0] + 0.8)));
+    }
+    let last = *rib1.last()?;
+    rib1.push(last + DVec3::new(-14.0, 18.0, 2.0));
+    rib1.push(last + DVec3::new(-10.0, 40.0, 10.0));
+    rib1.push(last + DVec3::new(10.0, 60.0, 18.0));
+    let wall_rib = |z0: f64| -> Vec<DVec3> {
+        (0..=10)
+            .map(|n| {
+                let x = -25.0 - 12.0 * f64::from(n);
+                let z = z0 + 0.25 * (-25.0 - x).abs();
+                body.under(x, z, body.wall_depth(x) + RIB_HALF_MM[0])
+            })
+            .collect()
+    };
+    body.ribs = [rib1, wall_rib(-50.0), wall_rib(-80.0)];
+    // The lung: its dome's top `dome_above_clavicle_mm` above the clavicle's axis, behind the
+    // junction of its medial and middle thirds, moved along the line from the vein until the
+    // gap between them is the drawn one.
+    let x_dome = -(CLAVICLE_MEDIAL_X_MM + l / 4.0);
+    let top_z = body.clavicle_z(x_dome.abs()) + params.dome_above_clavicle_mm;
+    let target_c = body.vein.knots[4].0;
+    let start = DVec3::new(x_dome, target_c.y + 35.0, top_z - LUNG_SEMI_MM[2]);
+    let vein_wall = body.vein.wall_points(target_c, 50.0);
+    let gap = |centre: DVec3| -> f64 {
+        let mut b = body.clone();
+        b.lung_centre = centre;
+        vein_wall
+            .iter()
+            .map(|&p| -b.lung_inside_mm(p))
+            .fold(f64::INFINITY, f64::min)
+    };
+    let away = (start - target_c).try_normalize()?;
+    let (mut lo, mut hi) = (-60.0, 80.0);
+    if gap(start + away * lo) > params.vein_pleura_mm
+        || gap(start + away * hi) < params.vein_pleura_mm
+    {
+        return None;
+    }
+    for _ in 0..40 {
+        let mid = (lo + hi) / 2.0;
+        if gap(start + away * mid) < params.vein_pleura_mm {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    body.lung_centre = start + away * hi;
+    // The artery: posterior and superior to the vein, the anterior scalene between their
+    // walls; raised over the pleural dome where it would come within 2 mm of the lung.
+    let r_a = params.artery_diameter_mm / 2.0;
+    let up = 65f64.to_radians();
+    let offset = DVec3::new(0.0, up.cos(), up.sin());
+    // Laterally the axillary artery stays higher while the vein descends into the axilla
+    // (Gray's Anatomy): the lateral knots rise 8 and 20 mm over the vein's offset (chosen).
+    let rise = [0.0, 0.0, 0.0, 0.0, 0.0, 8.0, 20.0];
+    let mut artery: Vec<(DVec3, f64)> = body.vein.knots[3..]
+        .iter()
+        .zip(rise)
+        .map(|(&(c, r), up)| {
+            (
+                c + offset * (r + params.artery_vein_gap_mm + r_a) + DVec3::Z * up,
+                r_a,
+            )
+        })
+        .collect();
+    let first = artery.first()?.0;
+    let origin = match side {
+        Side::Right => vec![
+            (first + DVec3::new(14.0, 18.0, -45.0), r_a + 1.0),
+            (first + DVec3::new(8.0, 10.0, -18.0), r_a),
+        ],
+        Side::Left => vec![
+            (first + DVec3::new(8.0, 35.0, -60.0), r_a + 1.0),
+            (first + DVec3::new(4.0, 20.0, -25.0), r_a),
+        ],
+    };
+    artery.splice(0..0, origin);
+    // The origin stays medial of the lung (in the mediastinum): moved towards the midline
+    // where it would come within 2 mm of it.
+    for (i, knot) in artery.iter_mut().enumerate() {
+        let step = if i < 2 { DVec3::X } else { DVec3::Z };
+        let mut moved = 0.0;
+        while -body.lung_inside_mm(knot.0) < knot.1 + 2.0 && moved < 40.0 {
+            knot.0 += step;
+            moved += 1.0;
+        }
+    }
+    body.artery = Tube { knots: artery };
+    let tube_reach = |t: &Tube| {
+        let r = t.knots.iter().map(|k| k.1).fold(0.0, f64::max);
+        Reach::of(t.knots.iter().map(|k| k.0), r + 0.5)
+    };
+    let rib_reach = |rib: &[DVec3]| Reach::of(rib.iter().copied(), RIB_HALF_MM[1] + 0.5);
+    body.reach = [
+        Reach::of(body.clavicle.iter().copied(), clavicle_radius + 0.5),
+        rib_reach(&body.ribs[0]),
+        rib_reach(&body.ribs[1]),
+        rib_reach(&body.ribs[2]),
+        tube_reach(&body.vein),
+        tube_reach(&body.artery),
+    ];
+    let clear = body.artery.knots.iter().all(|(c, r)| {
+        crate::phantom::polyline_distance_to(*c, &body.clavicle) - clavicle_radius - r >= 1.0
+            && -body.lung_inside_mm(*c) >= r + 1.5
+    });
+    clear.then_some(body)
+}
+
+/// Walks from `from` along `direction` in 0.5 mm steps (up to 150 mm) and returns the unit
+/// direction and the first point labelled `target`, if every point before it, and every point
+/// [`PATH_CLEARANCE_MM`] beside the path, is skin, fat, muscle or air (what a needle may
+/// cross) or the target.
+fn first_reached(body: &Body, from: DVec3, direction: DVec3, target: u8) -> Option<(DVec3, DVec3)> {
+    let dir = direction.try_normalize()?;
+    let (u, v) = dir.any_orthonormal_pair();
+    for step in 1..=300 {
+        let p = from + dir * (0.5 * f64::from(step));
+        if body.label(p) == target {
+            return Some((dir, p));
+        }
+        let beside = (0..8).map(|k| {
+            let a = f64::from(k) * std::f64::consts::FRAC_PI_4;
+            p + (u * a.cos() + v * a.sin()) * PATH_CLEARANCE_MM
+        });
+        for q in std::iter::once(p).chain(beside) {
+            let l = body.label(q);
+            if l != target && !matches!(l, LABEL_SKIN | LABEL_FAT | LABEL_MUSCLE | LABEL_AIR) {
+                return None;
+            }
+        }
+    }
+    None
+}
+
+/// The landmarks of a body in its right-sided frame, or `None` when one cannot be placed or
+/// the textbook line's overshoot misses the lung.
+fn place_landmarks(body: &Body, params: &PatientParams) -> Option<Vec<(&'static str, DVec3)>> {
+    let depth = |p: DVec3| body.depth(p);
+    // The insertion site: `insertion_below_mm` below the clavicle's lower edge at the junction
+    // of its medial and middle thirds (the infraclavicular landmark technique).
+    let x_ins = -(CLAVICLE_MEDIAL_X_MM + params.clavicle_length_mm / 3.0);
+    let z_ins = body.clavicle_z(x_ins.abs()) - body.clavicle_radius - params.insertion_below_mm;
+    let insertion = body.under(x_ins, z_ins, 0.0);
+    // The vein target: the most medial point of the vein's axis, from 30 mm medial of the
+    // insertion site outwards, that a straight needle reaches clear of bone and the artery,
+    // and whose overshoot past the back wall reaches the lung within 30 mm.
+    let axis = body.vein.axis();
+    let on_axis = |x: f64| {
+        let probe = DVec3::new(x, insertion.y + 25.0, z_ins);
+        let p = nearest_on_polyline(&axis, probe);
+        // Exactly at this x on the subclavian part (which runs along x).
+        nearest_on_polyline(&axis, DVec3::new(x, p.y, p.z))
+    };
+    let vein_target = (0..=16)
+        .map(|n| on_axis(x_ins + 30.0 - 2.5 * f64::from(n)))
+        .find(|&p| {
+            first_reached(body, insertion, p - insertion, LABEL_VEIN).is_some()
+                && overshoot_reaches_lung(body, insertion, p)
+        });
+    let vein_target = vein_target?;
+    // The artery target: the point of the artery's axis nearest the insertion site's x that a
+    // straight needle reaches clear of the vein, bone and lung (aiming too cephalad and
+    // posterior).
+    let artery_axis = body.artery.axis();
+    let artery_target = (0..=40)
+        .map(|n| x_ins - f64::from(n / 2) * 2.5 * if n % 2 == 0 { 1.0 } else { -1.0 })
+        .map(|x| {
+            let near = nearest_on_polyline(
+                &artery_axis,
+                DVec3::new(x, insertion.y + 40.0, z_ins + 20.0),
+            );
+            nearest_on_polyline(&artery_axis, DVec3::new(x, near.y, near.z))
+        })
+        .find(|&p| first_reached(body, insertion, p - insertion, LABEL_ARTERY).is_some());
+    let artery_target = artery_target?;
+    // The pleura target: the highest point over the lung that a straight needle reaches clear
+    // of vessels and bone, 0.75 mm before the lung.
+    let a = DVec3::from_array(LUNG_SEMI_MM);
+    let pleura_target = (0..=8)
+        .flat_map(|polar| (0..12).map(move |azimuth| (polar, azimuth)))
+        .filter_map(|(polar, azimuth)| {
+            let (t, f) = (
+                f64::from(polar) * 7.5f64.to_radians(),
+                f64::from(azimuth) * 30f64.to_radians(),
+            );
+            let aim = body.lung_centre
+                + DVec3::new(
+                    a.x * t.sin() * f.cos(),
+                    a.y * t.sin() * f.sin(),
+                    a.z * t.cos(),
+                );
+            first_reached(body, insertion, aim - insertion, LABEL_LUNG)
+                .map(|(dir, lung)| lung - dir * 0.75)
+        })
+        .max_by(|a, b| a.z.total_cmp(&b.z))?;
+    // The sternal notch: where a line from the front on the midline at the notch's height
+    // meets the skin.
+    let sternal_notch = (0..400)
+        .map(|n| DVec3::new(0.0, BOX_MIN_MM[1] + 0.25 * f64::from(n), 2.0))
+        .find(|&p| body.label(p) != LABEL_AIR)?;
+    let clavicle_point = skin_point_over(depth, nearest_on_polyline(&body.clavicle, insertion));
+    Some(vec![
+        (landmark::INSERTION_SITE, insertion),
+        (landmark::VEIN_TARGET, vein_target),
+        (landmark::ARTERY_TARGET, artery_target),
+        (landmark::PLEURA_TARGET, pleura_target),
+        (landmark::STERNAL_NOTCH, sternal_notch),
+        (landmark::CLAVICLE_POINT, clavicle_point),
+    ])
+}
+
+/// Whether the straight line from `insertion` through `target` (in the vein) reaches the
+/// lung within [`OVERSHOOT_TO_LUNG_MM`] past the vein's back wall.
+fn overshoot_reaches_lung(body: &Body, insertion: DVec3, target: DVec3) -> bool {
+    let Some(dir) = (target - insertion).try_normalize() else {
+        return false;
+    };
+    let mut p = target;
+    // Out through the back wall.
+    for _ in 0..200 {
+        if body.label(p) != LABEL_VEIN {
+            break;
+        }
+        p += dir * 0.25;
+    }
+    (0..=(OVERSHOOT_TO_LUNG_MM / 0.25) as usize)
+        .any(|n| body.label(p + dir * (0.25 * n as f64)) == LABEL_LUNG)
+}
+
+/// Measures the anatomy on the generated geometry (right-sided frame).
+fn measure(body: &Body, insertion: DVec3, vein_target: DVec3) -> Measurements {
+    // Skin points within 30 mm of the insertion site (the surface is y = S(x, z)).
+    let skin: Vec<DVec3> = (-60..=60)
+        .flat_map(|i| (-60..=60).map(move |k| (i, k)))
+        .map(|(i, k)| {
+            let (x, z) = (
+                insertion.x + 0.5 * f64::from(i),
+                insertion.z + 0.5 * f64::from(k),
+            );
+            body.under(x, z, 0.0)
+        })
+        .filter(|p| p.distance(insertion) <= 30.0)
+        .collect();
+    // The distance to the vein is its tube's (the vein is the tube, clear of bone).
+    let to_vein = |points: &[DVec3]| {
+        points
+            .par_iter()
+            .map(|p| body.vein.distance(*p))
+            .reduce(|| f64::INFINITY, f64::min)
+    };
+    let vein_depth_mm = to_vein(&skin);
+    // The lung's boundary: points of its ellipsoid where the lung label holds 0.3 mm inside.
+    let a = DVec3::from_array(LUNG_SEMI_MM);
+    let lung: Vec<DVec3> = (0..=120)
+        .flat_map(|polar| (0..240).map(move |azimuth| (polar, azimuth)))
+        .filter_map(|(polar, azimuth)| {
+            let (t, f) = (
+                f64::from(polar) * 0.75f64.to_radians(),
+                f64::from(azimuth) * 1.5f64.to_radians(),
+            );
+            let q = body.lung_centre
+                + DVec3::new(
+                    a.x * t.sin() * f.cos(),
+                    a.y * t.sin() * f.sin(),
+                    a.z * t.cos(),
+                );
+            let inward = (body.lung_centre - q).normalize_or_zero();
+            (q.distance(vein_target) < 40.0 && body.label(q + inward * 0.3) == LABEL_LUNG)
+                .then_some(q)
+        })
+        .collect();
+    let vein_pleura_mm = to_vein(&lung);
+    let artery_vein_gap_mm = to_vein(&body.artery.wall_points(vein_target, 40.0));
+    // The vein's cross-section at the target, perpendicular to its axis: labels on a 0.2 mm
+    // grid 16 mm across (the widest drawn vein is 14 mm).
+    let axis = body.vein.axis();
+    let along = (nearest_on_polyline(&axis, vein_target + DVec3::X * 1.0)
+        - nearest_on_polyline(&axis, vein_target - DVec3::X * 1.0))
+    .normalize_or_zero();
+    let (u, v) = along.any_orthonormal_pair();
+    let centre = nearest_on_polyline(&axis, vein_target);
+    let inside = (-40..=40)
+        .flat_map(|i| (-40..=40).map(move |j| (i, j)))
+        .filter(|&(i, j)| {
+            body.label(centre + u * (0.2 * f64::from(i)) + v * (0.2 * f64::from(j))) == LABEL_VEIN
+        })
+        .count();
+    let area = inside as f64 * 0.04;
+    let vein_diameter_mm = (4.0 * area / std::f64::consts::PI).sqrt();
+    // Fat at the insertion site: the run of fat labels along the inward normal.
+    let inward = (skin_point_over(|p| body.depth(p), insertion + DVec3::Y * 10.0) - insertion)
+        .try_normalize()
+        .map_or(DVec3::Y, |d| -d);
+    let normal = (insertion + DVec3::Y * 10.0
+        - skin_point_over(|p| body.depth(p), insertion + DVec3::Y * 10.0))
+    .try_normalize()
+    .unwrap_or(inward);
+    let fat_steps = (0..800)
+        .map(|n| body.label(insertion + normal * (0.05 * f64::from(n))))
+        .filter(|&l| l == LABEL_FAT)
+        .count();
+    Measurements {
+        vein_depth_mm,
+        vein_diameter_mm,
+        vein_pleura_mm,
+        artery_vein_gap_mm,
+        fat_thickness_mm: fat_steps as f64 * 0.05,
+    }
+}
+
+/// Mirrors a point in x when `side` is left (the right-sided frame to the patient's).
+fn to_side(side: Side, p: DVec3) -> DVec3 {
+    match side {
+        Side::Right => p,
+        Side::Left => DVec3::new(-p.x, p.y, p.z),
+    }
+}
+
+/// Generates the patient of `options` (deterministic per seed, BMI and side).
+///
+/// # Errors
+/// [`AnatomyError::BadOption`] for a BMI outside 17–45 or not finite, or when no drawn patient
+/// in [`MAX_DRAWS`] could be completed (never seen for seeds 1–200).
+pub fn generate_patient(options: &PatientOptions) -> Result<Patient, AnatomyError> {
+    if let Some(bmi) = options.bmi
+        && !(bmi.is_finite() && (17.0..=45.0).contains(&bmi))
+    {
+        return Err(AnatomyError::BadOption(format!(
+            "BMI must be 17 to 45 kg/m², got {bmi}"
+        )));
+    }
+    let mut rng = Rng::new(options.seed);
+    for redraws in 0..MAX_DRAWS {
+        let params = draw(&mut rng, options.bmi);
+        let Some(body) = build(&params, options.side) else {
+            continue;
+        };
+        let Some(marks) = place_landmarks(&body, &params) else {
+            continue;
+        };
+        let at = |name: &str| marks.iter().find(|(n, _)| *n == name).map(|(_, p)| *p);
+        let (Some(insertion), Some(vein_target)) =
+            (at(landmark::INSERTION_SITE), at(landmark::VEIN_TARGET))
+        else {
+            continue;
+        };
+        let measurements = measure(&body, insertion, vein_target);
+        return Ok(Patient {
+            options: *options,
+            params,
+            redraws,
+            landmarks: marks
+                .into_iter()
+                .map(|(n, p)| (n.to_owned(), to_side(options.side, p)))
+                .collect(),
+            measurements,
+            body,
+        });
+    }
+    Err(AnatomyError::BadOption(format!(
+        "seed {}: no complete patient in {MAX_DRAWS} draws",
+        options.seed
+    )))
+}
+
+impl Patient {
+    /// The landmark called `name`.
+    pub fn landmark(&self, name: &str) -> Option<DVec3> {
+        self.landmarks
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, p)| *p)
+    }
+
+    /// The tissue label at `p` (LPS mm; the phantom's `LABEL_*` values).
+    pub fn label_at(&self, p: DVec3) -> u8 {
+        self.body.label(to_side(self.options.side, p))
+    }
+
+    /// Depth below the skin at `p`, mm (negative outside the body).
+    pub fn depth_mm(&self, p: DVec3) -> f64 {
+        self.body.depth(to_side(self.options.side, p))
+    }
+
+    /// The modelled box, min and max corners, mm.
+    pub fn bounds_mm(&self) -> (DVec3, DVec3) {
+        let (a, b) = (
+            to_side(self.options.side, DVec3::from_array(BOX_MIN_MM)),
+            to_side(self.options.side, DVec3::from_array(BOX_MAX_MM)),
+        );
+        (a.min(b), a.max(b))
+    }
+
+    /// The label map and the body's distance (mm, positive inside, capped half a voxel inside
+    /// the box's faces so the cut faces close the skin) on a grid of `voxel_mm` over
+    /// [`Patient::bounds_mm`]; the outermost voxel layer is air.
+    ///
+    /// # Errors
+    /// [`AnatomyError::BadOption`] for a voxel size outside 0.5–5 mm.
+    pub fn volumes(&self, voxel_mm: f64) -> Result<(Volume<u8>, Volume<f32>), AnatomyError> {
+        if !(voxel_mm.is_finite() && (0.5..=5.0).contains(&voxel_mm)) {
+            return Err(AnatomyError::BadOption(format!(
+                "patient voxel size must be 0.5 to 5 mm, got {voxel_mm}"
+            )));
+        }
+        let (lo, hi) = self.bounds_mm();
+        let size = hi - lo;
+        let dims = [
+            (size.x / voxel_mm).round() as usize,
+            (size.y / voxel_mm).round() as usize,
+            (size.z / voxel_mm).round() as usize,
+        ];
+        let origin = lo + DVec3::splat(voxel_mm / 2.0);
+        let [nx, ny, nz] = dims;
+        let inner_lo = origin;
+        let inner_hi =
+            origin + DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64) * voxel_mm;
+        let mut labels = vec![0u8; nx * ny * nz];
+        let mut distance = vec![0f32; nx * ny * nz];
+        labels
+            .par_chunks_mut(nx * ny)
+            .zip(distance.par_chunks_mut(nx * ny))
+            .enumerate()
+            .for_each(|(k, (l, d))| {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let p = origin + DVec3::new(i as f64, j as f64, k as f64) * voxel_mm;
+                        let n = i + nx * j;
+                        let border =
+                            i == 0 || j == 0 || k == 0 || i + 1 == nx || j + 1 == ny || k + 1 == nz;
+                        l[n] = if border { LABEL_AIR } else { self.label_at(p) };
+                        let faces = (p - inner_lo).min(inner_hi - p).min_element() - voxel_mm / 2.0;
+                        d[n] = self.depth_mm(p).min(faces) as f32;
+                    }
+                }
+            });
+        let spacing = [voxel_mm; 3];
+        let geometry = |e: clem_geom::VolumeError| AnatomyError::BadOption(e.to_string());
+        Ok((
+            Volume::new(dims, spacing, origin, labels).map_err(geometry)?,
+            Volume::new(dims, spacing, origin, distance).map_err(geometry)?,
+        ))
+    }
+
+    /// A name for people: `patient-SEED-SIDE` (and the BMI when it was given).
+    pub fn name(&self) -> String {
+        match self.options.bmi {
+            Some(bmi) => format!(
+                "patient-{}-{}-bmi{bmi}",
+                self.options.seed,
+                self.options.side.name()
+            ),
+            None => format!("patient-{}-{}", self.options.seed, self.options.side.name()),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    #[test]
+    fn one_patient_is_deterministic_and_complete() {
+        let o = PatientOptions {
+            seed: 3,
+            ..PatientOptions::default()
+        };
+        let a = generate_patient(&o).unwrap();
+        let b = generate_patient(&o).unwrap();
+        assert_eq!(a.landmarks, b.landmarks);
+        assert_eq!(a.measurements, b.measurements);
+        for name in landmark::ALL {
+            assert!(a.landmark(name).is_some(), "{name}");
+        }
+        // The left side: the procedure side at positive x, the same skin shape mirrored.
+        let left = generate_patient(&PatientOptions {
+            side: Side::Left,
+            ..o
+        })
+        .unwrap();
+        let ins = left.landmark(landmark::INSERTION_SITE).unwrap();
+        assert!(ins.x > 40.0, "{ins}");
+        let mirrored = DVec3::new(-ins.x, ins.y, ins.z);
+        assert!(
+            (left.depth_mm(ins) - a.depth_mm(mirrored)).abs() < 1e-9 || left.params != a.params
+        );
+        assert_eq!(left.label_at(ins + DVec3::Y * 0.5), LABEL_SKIN);
+        // Bad options: one line naming the input.
+        for bmi in [10.0, 50.0, f64::NAN] {
+            let e = generate_patient(&PatientOptions {
+                bmi: Some(bmi),
+                ..o
+            })
+            .unwrap_err()
+            .to_string();
+            assert!(e.contains("BMI") && !e.contains('\n'), "{e}");
+        }
+        assert!(
+            Side::parse("middle")
+                .unwrap_err()
+                .to_string()
+                .contains("middle")
+        );
+    }
+}

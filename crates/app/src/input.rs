@@ -195,6 +195,18 @@ impl Stylus {
 /// How often the [`HandDriver`] moves the virtual hand, s (500 Hz).
 pub const HAND_PERIOD_S: f64 = 0.002;
 
+/// The fastest the [`HandDriver`] moves the hand's target, mm/s. The mouse can jump the hover
+/// point across the view in one frame; a hand moves a stylus at up to about 1–2 m/s in quick
+/// reaching motions, and the servo's pose guard refuses anything above 5 m/s as a tracking
+/// fault (`clem_haptics::SafetyConfig::max_speed_mm_s`). 1 m/s keeps the lightly damped
+/// handle's overshoot well below that.
+pub const HAND_SPEED_MM_S: f64 = 1000.0;
+
+/// `from` moved toward `to` by at most `max_step_mm`.
+fn step_toward(from: DVec3, to: DVec3, max_step_mm: f64) -> DVec3 {
+    from + (to - from).clamp_length_max(max_step_mm.max(0.0))
+}
+
 /// Moves the virtual device's hand on its own thread at 500 Hz: the frame thread hands it the
 /// stylus as the mouse left it, and the hand follows the pressed depth at
 /// [`PRESS_SPEED_MM_S`] whatever the frame rate (on a software rasteriser a frame can take
@@ -220,6 +232,7 @@ impl HandDriver {
             .spawn(move || {
                 let mut local = stylus;
                 let mut last = std::time::Instant::now();
+                let mut position = stylus.target_mm();
                 while !stopped.load(Ordering::Relaxed) {
                     let g = *goal_reader.read();
                     let hand_depth = local.hand_depth_mm;
@@ -229,9 +242,17 @@ impl HandDriver {
                         local.hand_depth_mm = hand_depth;
                     }
                     let now = std::time::Instant::now();
-                    local.advance(now.duration_since(last).as_secs_f64());
+                    let dt_s = now.duration_since(last).as_secs_f64();
+                    local.advance(dt_s);
                     last = now;
-                    setter.set(local.target());
+                    // The hover point may jump with the cursor: the hand follows at a hand's
+                    // speed (a jump would trip the servo's pose guard).
+                    let goal = local.target();
+                    position = step_toward(position, goal.position_mm, HAND_SPEED_MM_S * dt_s);
+                    setter.set(VirtualTarget {
+                        position_mm: position,
+                        ..goal
+                    });
                     hand_writer.write(local.hand_depth_mm);
                     std::thread::sleep(std::time::Duration::from_secs_f64(HAND_PERIOD_S));
                 }
@@ -357,6 +378,47 @@ mod tests {
         assert_eq!(driver.hand_depth_mm(), -HOVER_STANDOFF_MM);
         drop(driver);
         assert!(device.read_state().is_ok());
+    }
+
+    #[test]
+    fn a_jump_of_the_hover_point_moves_the_hand_at_a_hands_speed() {
+        use clem_haptics::{HapticDevice, VirtualDevice, VirtualDeviceConfig};
+        assert_eq!(
+            step_toward(DVec3::ZERO, DVec3::new(30.0, 40.0, 0.0), 5.0),
+            DVec3::new(3.0, 4.0, 0.0)
+        );
+        assert_eq!(step_toward(DVec3::ZERO, DVec3::X, 5.0), DVec3::X);
+        // The cursor jumps 200 mm across the view: the device's handle follows below the
+        // servo's 5 m/s pose limit, and gets there.
+        let mut s = Stylus::new(DVec3::ZERO, DVec3::Y);
+        let (mut device, setter) = VirtualDevice::shared(VirtualDeviceConfig {
+            initial_position_mm: s.target_mm(),
+            ..VirtualDeviceConfig::default()
+        });
+        let mut driver = HandDriver::spawn(setter, s).unwrap();
+        let goal = DVec3::new(200.0, 0.0, 0.0);
+        s.hover(goal, DVec3::Y);
+        driver.set(&s);
+        let start = std::time::Instant::now();
+        let mut last = device.read_state().unwrap();
+        let mut fastest: f64 = 0.0;
+        while start.elapsed() < std::time::Duration::from_millis(800) {
+            std::thread::sleep(std::time::Duration::from_millis(5));
+            let now = device.read_state().unwrap();
+            let dt = now.timestamp_s - last.timestamp_s;
+            if dt > 1e-3 {
+                fastest = fastest.max((now.position_mm - last.position_mm).length() / dt);
+                last = now;
+            }
+        }
+        assert!(fastest < 2500.0, "the handle moved at {fastest} mm/s");
+        let end = s.target_mm();
+        assert!(
+            (last.position_mm - end).length() < 5.0,
+            "{} mm from the new hover point",
+            (last.position_mm - end).length()
+        );
+        drop(driver);
     }
 
     fn settle(s: &mut Stylus) {

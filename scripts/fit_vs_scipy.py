@@ -78,7 +78,7 @@ def main():
                 print(f"{name}: clem failed: {out.stderr.strip()}")
                 failed += 1
                 continue
-            ours = json.loads(out.stdout)["rmse"]
+            ours = json.loads(out.stdout)["models"][model]["rmse"]
             # clem normalises by the sample at r = 0; do the same here.
             theirs, x = best_scipy(model, r, y / y[0])
             ratio = ours / theirs

@@ -16,7 +16,8 @@ use std::time::{Duration, Instant};
 /// Arguments of `clem bench`.
 #[derive(Debug, Args)]
 pub struct BenchArgs {
-    /// Smaller sizes and fewer repetitions (about ten seconds).
+    /// Smaller sizes and fewer repetitions: tens of seconds to minutes (144 s on 2 shared cores
+    /// with Mesa llvmpipe; the POPI marching cubes and the offscreen rendering dominate).
     #[arg(long)]
     quick: bool,
     /// Print one JSON object.

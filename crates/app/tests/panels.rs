@@ -321,7 +321,7 @@ fn the_hud_shows_the_force_the_device_renders() {
         BUTTON_2, HapticDevice as _, ServoConfig, ServoCore, TargetSource, VirtualClock,
         VirtualDevice, VirtualDeviceConfig, VirtualTarget,
     };
-    // The fingertip pressed 10 mm into the skin at the insertion site, on the virtual Touch
+    // The fingertip pressed 25 mm into the skin at the insertion site, on the virtual Touch
     // through the servo: the skin asks for more than the device renders (its clamp, the
     // haptic mapping).
     let scene = clem_anatomy::builtin_scene(None).unwrap().0;
@@ -340,7 +340,7 @@ fn the_hud_shows_the_force_the_device_renders() {
             ..VirtualDeviceConfig::default()
         },
         TargetSource::ScriptedPoses(Box::new(move |t| VirtualTarget {
-            position_mm: start + into * (15.0 * t.min(1.0)),
+            position_mm: start + into * (30.0 * t.min(1.0)),
             orientation: clem_sim::needle::orientation_for(into),
             buttons: BUTTON_2,
         })),

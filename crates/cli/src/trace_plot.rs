@@ -203,11 +203,12 @@ fn draw(
     for (i, attempt) in split.attempts.iter().enumerate() {
         let colour = curve_colour(i);
         let n = i + 1;
+        // A thick line as one segment per tick: plotters joins a wide polyline with mitres
+        // that spike where the curve turns back within a pixel (at a pop).
         chart
-            .draw_series(LineSeries::new(
-                attempt.points.iter().map(|p| (p.0, p.1)),
-                colour.stroke_width(4),
-            ))?
+            .draw_series(attempt.points.windows(2).map(|w| {
+                PathElement::new([(w[0].0, w[0].1), (w[1].0, w[1].1)], colour.stroke_width(4))
+            }))?
             .label(format!("attempt {n}: rendered force"))
             .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], colour.stroke_width(4)));
         // Thin and dark over the rendered force: where they differ (the device's clamp, the

@@ -74,9 +74,11 @@ fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> Snapshot {
 fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     let mut p = prepared();
     let rest: Vec<DVec3> = p.skin_view.positions().to_vec();
-    let s = press(&p, 4.0, 0);
+    // 3 mm of hand travel: with the lightly damped hand's overshoot the tip reaches about
+    // 4.5 mm, short of the 5.9 mm where the skin (0.205 N/mm) reaches its 1.2 N puncture.
+    let s = press(&p, 3.0, 0);
     assert_eq!(s.mode, ToolMode::Needle);
-    assert!(!s.inserted, "4 mm of hand travel only tents the skin");
+    assert!(!s.inserted, "3 mm of hand travel only tents the skin");
     let (contact, tip) = s.skin_contact.expect("the needle tents the skin");
     assert_eq!(tip, s.tip_mm, "the dent is drawn to the tool's tip");
     let dent = tip - contact;

@@ -111,7 +111,8 @@ fn a_scripted_run_writes_one_row_per_tick_and_a_plot_of_it() {
 
     // The script palpates, then inserts towards the vein: the finger's rows, then the needle's
     // touching the skin, puncturing it and reaching the vein, in that order.
-    assert!(rows.iter().any(|r| r.tool == "finger" && r.depth_mm > 5.0));
+    // (examples/infraclavicular.toml presses the clavicle point just past the bone, 4.6 mm down.)
+    assert!(rows.iter().any(|r| r.tool == "finger" && r.depth_mm > 4.0));
     let contact = first(&rows, "skin_contact").expect("skin_contact");
     let skin = first(&rows, "puncture:skin").expect("puncture:skin");
     let vein = first(&rows, "puncture:vein").expect("puncture:vein");

@@ -22,6 +22,7 @@ mod mesh_cmd;
 mod model_args;
 mod parse;
 mod paths;
+mod patient_cmd;
 mod phantom_cmd;
 mod plot;
 mod profile_cmd;
@@ -81,6 +82,10 @@ enum Command {
     /// Write the synthetic CT phantom of the right upper chest (and its label map) as NIfTI.
     #[command(after_help = help::PHANTOM)]
     Phantom(phantom_cmd::PhantomArgs),
+    /// Generate a patient (a different upper chest per seed, from published anatomy): its
+    /// landmarks and measured anatomy, and with --scene its scene folder.
+    #[command(after_help = patient_cmd::HELP)]
+    Patient(patient_cmd::PatientArgs),
     /// The puncture procedure: headless scripted runs (--headless --script) and replays.
     #[command(after_help = help::SIM)]
     Sim(sim_cmd::SimArgs),
@@ -103,6 +108,7 @@ fn main() -> ExitCode {
         Some(Command::Mesh(a)) => mesh_cmd::run(&a),
         Some(Command::Bench(a)) => bench::run(&a),
         Some(Command::Phantom(a)) => phantom_cmd::run(&a),
+        Some(Command::Patient(a)) => patient_cmd::run(&a),
         Some(Command::Sim(a)) => sim_cmd::run(&a),
         Some(Command::Render(a)) => render_cmd::run(&a),
     };

@@ -18,6 +18,10 @@ pub struct RenderArgs {
     /// The scene folder; without it, the built-in phantom.
     #[arg(long)]
     scene: Option<PathBuf>,
+    /// A generated patient's scene instead (`clem patient --seed SEED`, right side), built
+    /// and cached on first use.
+    #[arg(long, value_name = "SEED", conflicts_with = "scene")]
+    patient: Option<u64>,
     /// The PNG to write (PNG only: the name must end in .png).
     #[arg(long)]
     out: PathBuf,
@@ -84,7 +88,9 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         bail!("--depth {d}: must be within 0 to 30 mm");
     }
     crate::paths::output_file(&args.out, "--out", &["png"])?;
-    let (scene, _) = crate::sim_cmd::load_scene(args.scene.as_deref())?;
+    let (scene, _) = crate::sim_cmd::load_scene(
+        crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref(),
+    )?;
     // The contact is found on the skin before the GPU starts, so a wrong point is one line.
     let press = match (args.contact, args.depth) {
         (Some(contact), Some(depth)) => Some(press_skin(&scene, contact, depth)?),

@@ -17,6 +17,10 @@ pub struct SimArgs {
     /// The scene folder (scene.toml and meshes); without it, the built-in phantom.
     #[arg(long, conflicts_with = "ct")]
     pub scene: Option<PathBuf>,
+    /// A generated patient's scene instead (`clem patient --seed SEED`, right side), built
+    /// and cached on first use.
+    #[arg(long, value_name = "SEED", conflicts_with_all = ["scene", "ct"])]
+    pub patient: Option<u64>,
     /// A CT to build the trainer's scene from (DICOM folder or NIfTI file).
     #[arg(long, conflicts_with_all = ["headless", "replay"])]
     pub ct: Option<PathBuf>,
@@ -120,6 +124,7 @@ impl SimArgs {
     pub fn trainer_defaults() -> Self {
         Self {
             scene: None,
+            patient: None,
             ct: None,
             device: "virtual".to_owned(),
             stereo: None,
@@ -195,7 +200,8 @@ pub fn run(args: &SimArgs) -> Result<()> {
     let text = std::fs::read_to_string(script_path)
         .with_context(|| format!("cannot read {}", script_path.display()))?;
     let script = Script::parse(&text).with_context(|| script_path.display().to_string())?;
-    let (scene, label) = load_scene(args.scene.as_deref())?;
+    let (scene, label) =
+        load_scene(crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref())?;
     // Checked before anything starts, so a bad script is one clear line.
     let planned_s = script
         .plan(&scene)
@@ -252,7 +258,8 @@ fn run_driven_cli(
              to allow it"
         );
     }
-    let (scene, label) = load_scene(args.scene.as_deref())?;
+    let (scene, label) =
+        load_scene(crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref())?;
     let skin_point = scene
         .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
         .context("the scene has no insertion_site landmark to place the device in front of")?;
@@ -435,7 +442,7 @@ pub fn run_window(args: &SimArgs) -> Result<()> {
     }
     let materials = choose_materials(args.params.as_deref(), &args.needle_set, &args.finger_set)?;
     clem_app::run_trainer(clem_app::TrainerOptions {
-        scene: args.scene.clone(),
+        scene: crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?,
         ct: args.ct.clone(),
         device,
         device_model: args.device_model,

@@ -10,6 +10,17 @@
 //! minus 5 per redirection, minus 10 when the insertion angle to the skin exceeds 45° (a steep
 //! needle heads for the pleura), minus 10 when the needle points more than 30° away from the
 //! sternal notch (the landmark the infraclavicular approach aims at), never below 0.
+//!
+//! Where the rules come from: the landmark infraclavicular technique enters 1–2 cm below the
+//! clavicle at the junction of its medial and middle thirds and aims the needle at the
+//! suprasternal notch, kept flat against the chest wall (Braner et al., "Central venous
+//! catheterization — subclavian vein", N Engl J Med 2007;357:e26); complications and failures
+//! rise with the number of needle passes (Mansfield et al., N Engl J Med 1994;331:1735–8),
+//! hence the deductions per attempt and redirection. The weights (15, 5, 10) and the angle
+//! limits (45°, 30°) are chosen, not published: the technique names a direction, not a
+//! tolerance. The notch angle is measured in 3D, where the textbook line must also descend to
+//! the vein, so a correct path on a deep vein can exceed 30° (the generated patients' textbook
+//! paths lose these 20 points at most and still score 80).
 
 use serde::{Deserialize, Serialize};
 

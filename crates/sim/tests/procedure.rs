@@ -1,10 +1,13 @@
 //! The procedure on the built-in phantom, tick by tick on a simulated 1 kHz clock: the force
 //! before the skin puncture, the outcomes of aiming at the vein, the artery and the pleura,
-//! bone stopping the needle, palpation of the clavicle, withdrawal and a second attempt.
+//! bone stopping the needle, palpation of the clavicle, withdrawal and a second attempt; and
+//! the three textbook paths on generated patients.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::{
+    BUILTIN_SURFACE, PatientOptions, Scene, Side, builtin_scene, generate_patient, patient_scene,
+};
 use clem_geom::DVec3;
 use clem_haptics::{BUTTON_2, ToolState};
 use clem_sim::needle::{NeedleEvent, orientation_for};
@@ -238,4 +241,44 @@ fn palpation_feels_the_clavicle_as_a_stiffer_layer() {
     );
     // Never pulls in.
     assert!(curve.iter().all(|c| c.1 >= -1e-9));
+}
+
+#[test]
+fn on_generated_patients_the_vein_path_succeeds_and_the_others_are_complications() {
+    for (seed, side) in [(1, Side::Right), (2, Side::Left), (5, Side::Right)] {
+        let patient = generate_patient(&PatientOptions {
+            seed,
+            bmi: None,
+            side,
+        })
+        .unwrap();
+        let scene = patient_scene(&patient, 1.0, &BUILTIN_SURFACE).unwrap();
+        let at = |n: &str| scene.landmark(n).unwrap();
+        for (target, outcome) in [
+            (landmark::VEIN_TARGET, Outcome::Success),
+            (landmark::ARTERY_TARGET, Outcome::ArterialPuncture),
+            (landmark::PLEURA_TARGET, Outcome::Pneumothorax),
+        ] {
+            let mut session = Session::new(&scene, SessionConfig::shipped().unwrap()).unwrap();
+            let trace = insert(
+                &mut session,
+                at(landmark::INSERTION_SITE),
+                at(target),
+                10.0,
+                120.0,
+                0,
+            );
+            let m = session.metrics();
+            assert_eq!(
+                m.outcome(),
+                outcome,
+                "patient {seed} {side:?}, {target}: {:?}",
+                events(&trace)
+            );
+            if outcome == Outcome::Success {
+                assert!(m.score() >= 80.0, "patient {seed}: score {}", m.score());
+                assert_eq!(m.attempts, 1);
+            }
+        }
+    }
 }

@@ -61,6 +61,9 @@ pub struct LabelMap {
     pub role: Option<TissueRole>,
     /// The values: 0 outside; one structure per distinct positive integer.
     pub values: Volume<f32>,
+    /// Names of the values (e.g. from an ITK-SNAP label file or a 3D Slicer colour table);
+    /// a value without one is called `NAME_VALUE`.
+    pub names: std::collections::BTreeMap<i64, String>,
 }
 
 /// What building a scene found, for the summary a user reads.
@@ -214,6 +217,13 @@ pub fn scene_from_ct(
                     .push(format!("{label_name}: the mask is empty"));
                 continue;
             }
+            Err(AnatomyError::LevelOutsideData { .. }) => {
+                // Smoothing the mask left no voxel at half: a shell a voxel thin.
+                report.notes.push(format!(
+                    "{label_name}: too thin to mesh at this voxel size (left out)"
+                ));
+                continue;
+            }
             Err(e) => return Err(e),
         };
         let target = match role {
@@ -318,8 +328,9 @@ pub fn clavicle_point_from_bone(
     surface.min_by(|a, b| a.distance(centre).total_cmp(&b.distance(centre)))
 }
 
-/// The distinct positive integer values of a label map with a name for each: the map's name
-/// for a binary mask, `NAME_VALUE` for a multi-label map.
+/// The distinct positive integer values of a label map with a name for each: the table's
+/// name where [`LabelMap::names`] has one, else the map's name for a binary mask and
+/// `NAME_VALUE` for a multi-label map.
 fn label_values(map: &LabelMap) -> Vec<(f64, String)> {
     let mut values: Vec<i64> = map
         .values
@@ -330,14 +341,18 @@ fn label_values(map: &LabelMap) -> Vec<(f64, String)> {
         .collect();
     values.sort_unstable();
     values.dedup();
-    if values.len() == 1 {
-        vec![(values[0] as f64, map.name.clone())]
-    } else {
-        values
-            .into_iter()
-            .map(|v| (v as f64, format!("{}_{v}", map.name)))
-            .collect()
-    }
+    let single = values.len() == 1;
+    values
+        .into_iter()
+        .map(|v| {
+            let name = match map.names.get(&v) {
+                Some(n) => n.clone(),
+                None if single => map.name.clone(),
+                None => format!("{}_{v}", map.name),
+            };
+            (v as f64, name)
+        })
+        .collect()
 }
 
 /// A skin from an analytic body distance (mm, positive inside): its zero level (smooth, no

@@ -130,6 +130,7 @@ fn contrast_ct_artery_mask_lies_in_the_bright_vessel() {
         name: "subclavian_artery_left".to_owned(),
         role: None,
         values: mask,
+        names: Default::default(),
     }];
     let (scene, report) =
         scene_from_ct("crop", &ct, &labels, &SceneOptions::default(), &mut |_| ()).unwrap();

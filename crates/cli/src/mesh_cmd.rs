@@ -44,7 +44,9 @@ pub struct MeshArgs {
     scene: Option<PathBuf>,
     /// Label masks or multi-label maps (NIfTI) for the scene, one tissue per label, as FILE
     /// or FILE:ROLE (skin, fat, muscle, bone, vein, artery, lung); without a role it is
-    /// guessed from the file name (TotalSegmentator names work).
+    /// guessed from the file name (TotalSegmentator names work). A label table beside a map
+    /// (NAME.txt for NAME.nii.gz: an ITK-SNAP label description file or a 3D Slicer colour
+    /// table, as `clem phantom --labels` writes) names its values, and the roles follow.
     #[arg(long, num_args = 1.., requires = "scene")]
     labels: Vec<String>,
     /// A landmark for the scene, NAME=X,Y,Z in mm (e.g. insertion_site=-60,5,-30).
@@ -169,10 +171,17 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     for text in &args.labels {
         let (file, role) = label_arg(text)?;
         spinner.set_message(format!("reading {}", file.display()));
+        let table = clem_io::label_table_beside(&file);
+        let names = if table.is_file() {
+            clem_io::read_label_table(&table)?
+        } else {
+            Default::default()
+        };
         labels.push(LabelMap {
             name: stem(&file),
             role,
             values: read_nifti(&file)?,
+            names,
         });
     }
     let read_s = t.elapsed().as_secs_f64();

@@ -18,7 +18,8 @@ pub struct PhantomArgs {
     /// ground-truth labels, and the landmarks) instead of, or as well as, the CT.
     #[arg(long, value_name = "DIR")]
     scene: Option<PathBuf>,
-    /// Also write the ground-truth label map (UINT8): `.nii` or `.nii.gz`.
+    /// Also write the ground-truth label map (UINT8): `.nii` or `.nii.gz`, with the names of
+    /// its values beside it (NAME.txt, an ITK-SNAP label description file).
     #[arg(long)]
     labels: Option<PathBuf>,
     /// Voxel size (isotropic), mm: 0.4 to 5.
@@ -59,6 +60,19 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
     }
     if let Some(labels) = &args.labels {
         write_nifti_u8(labels, &phantom.labels)?;
+        // The names of its values beside it (ITK-SNAP label description file), coloured by
+        // the tissue role the name implies.
+        let entries: Vec<clem_io::LabelEntry> = LABEL_NAMES
+            .iter()
+            .map(|&(value, name)| clem_io::LabelEntry {
+                value: i64::from(value),
+                name: name.to_owned(),
+                rgb: clem_anatomy::TissueRole::from_structure_name(name).map_or([0, 0, 0], |r| {
+                    r.default_colour().map(|c| (c * 255.0).round() as u8)
+                }),
+            })
+            .collect();
+        clem_io::write_itksnap_labels(&clem_io::label_table_beside(labels), &entries)?;
     }
     let ct = &phantom.ct;
     if args.json {

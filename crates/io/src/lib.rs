@@ -17,12 +17,14 @@
 
 mod error;
 mod file;
+mod label_table;
 mod mesh;
 mod params;
 mod profile_csv;
 mod volume;
 
 pub use error::IoError;
+pub use label_table::{LabelEntry, label_table_beside, read_label_table, write_itksnap_labels};
 pub use mesh::{MeshFormat, read_mesh, read_points, write_mesh};
 pub use params::{ParamFile, ParamModel, ParamSet, SetMaterial, read_params, save_param_set};
 pub use profile_csv::read_profile_csv;

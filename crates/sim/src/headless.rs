@@ -3,14 +3,12 @@
 //! sessions. A run can write the force trace (`HeadlessOptions::trace`, [`crate::trace`]).
 
 use crate::SimError;
-use crate::field::session_field;
+use crate::headless_run::HeadlessRun;
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
-use crate::record::{Header, LOG_VERSION, Log, Record, Recorder};
+use crate::record::Log;
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
-use crate::skin_view::SkinView;
-use crate::trace::{TraceFile, trace_channel};
 use clem_anatomy::Scene;
 use clem_geom::DVec3;
 use clem_haptics::{
@@ -160,40 +158,8 @@ fn run_device<D: HapticDevice + 'static>(
     stop_at_outcome: bool,
 ) -> Result<RunResult, SimError> {
     // The forces are mapped for the device that renders them (its own limits).
-    let config = SessionConfig {
-        device: device.capabilities(),
-        ..config
-    };
-    let mechanics = config.skin.clone();
-    let header = Header {
-        version: LOG_VERSION,
-        scene: options.scene_label.clone(),
-        config: config_text(&config),
-    };
-    let session = Session::new(scene, config)?;
-    let mapping = session.mapping().clone();
-    let mut skin = SkinView::new(&scene.skin()?.mesh, mechanics)?;
-    let (records_tx, records_rx) = crossbeam_channel::bounded::<Record>(RECORD_CHANNEL);
-    let (summary_tx, summary_rx) = crossbeam_channel::bounded(1);
-    let recorder = match &options.log {
-        Some(path) => Some(Recorder::start(path, &header, records_rx, summary_rx)?),
-        None => None,
-    };
-    let (mut field, mut view) =
-        session_field(session, recorder.as_ref().map(|_| records_tx.clone()));
-    drop(records_tx);
-    if let Some(r) = &recorder {
-        field.watch_recorder(r.failure_flag());
-    }
-    let mut trace = match &options.trace {
-        Some(path) => {
-            let file = TraceFile::create(path)?;
-            let (facts, tracer) = trace_channel();
-            field.trace_to(facts);
-            Some((file, tracer))
-        }
-        None => None,
-    };
+    let capabilities = device.capabilities();
+    let (mut run, field) = HeadlessRun::start(scene, config, capabilities, options)?;
     let servo_config = ServoConfig {
         record_capacity: SERVO_RECORDS,
         record_every_ticks: 1,
@@ -201,30 +167,22 @@ fn run_device<D: HapticDevice + 'static>(
     };
     let mut handle = Servo::spawn(device, field, servo_config)?;
     let servo_states = handle.take_records();
-    let mut safety = SafetyLog::new();
     let frame = Duration::from_secs_f64(1.0 / options.frame_hz.clamp(1.0, 1000.0));
     let start = Instant::now();
-    let mut frames = 0u64;
-    let mut deform_us = Vec::new();
     let mut finished_at = None;
-    let mut trace_failed = None;
     while handle.is_running() {
         for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
-            safety.observe(&state);
-            trace_failed = trace_failed.or(trace_tick(&mut trace, &state).err());
+            run.observe(&state);
         }
-        if trace_failed.is_some() {
-            break;
-        }
-        if recorder.as_ref().is_some_and(Recorder::failed) {
+        if run.recording_failed() {
             wait_for_zero_force(&mut handle, options.servo.safety.ramp_down_s);
             break;
         }
-        let snapshot = view.latest();
+        if run.failed() {
+            break;
+        }
         let t = Instant::now();
-        skin.update(&snapshot)?;
-        deform_us.push(t.elapsed().as_secs_f64() * 1e6);
-        frames += 1;
+        let snapshot = run.frame()?;
         let elapsed = start.elapsed().as_secs_f64();
         if stop_at_outcome && snapshot.metrics.finished() && finished_at.is_none() {
             finished_at = Some(elapsed);
@@ -238,67 +196,11 @@ fn run_device<D: HapticDevice + 'static>(
     let realtime_priority = handle.realtime_priority();
     let report = handle.stop()?;
     for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
-        safety.observe(&state);
-        trace_failed = trace_failed.or(trace_tick(&mut trace, &state).err());
+        run.observe(&state);
     }
     // Dropping the field drops its record sender, so the recorder finishes.
     drop(report.field);
-    let metrics = view.latest().metrics;
-    let log = match recorder {
-        Some(recorder) => {
-            let path = recorder.path().to_path_buf();
-            // The recorder waits for this after the last record (a failed one has stopped and
-            // takes nothing).
-            let _ = summary_tx.send(metrics.to_json());
-            drop(summary_tx);
-            recorder.finish()?;
-            Some(path)
-        }
-        None => None,
-    };
-    if let Some(e) = trace_failed {
-        return Err(e);
-    }
-    let trace = match trace {
-        Some((file, tracer)) => {
-            let (path, rows) = file.finish()?;
-            Some(TraceSummary {
-                path,
-                rows,
-                missing_facts: tracer.missing_facts(),
-            })
-        }
-        None => None,
-    };
-    deform_us.sort_by(f64::total_cmp);
-    Ok(RunResult {
-        metrics,
-        servo: report.stats,
-        safety,
-        frames,
-        deform_p50_us: deform_us.get(deform_us.len() / 2).copied().unwrap_or(0.0),
-        dropped_records: view.dropped_records(),
-        log,
-        trace,
-        realtime_priority,
-        mapping,
-    })
-}
-
-/// Writes the trace row of one servo tick, when a trace is written (after a failed write,
-/// nothing more is written).
-pub(crate) fn trace_tick(
-    trace: &mut Option<(TraceFile, crate::trace::Tracer)>,
-    state: &clem_haptics::ServoState,
-) -> Result<(), SimError> {
-    let Some((file, tracer)) = trace else {
-        return Ok(());
-    };
-    let written = file.write(&tracer.row(state));
-    if written.is_err() {
-        *trace = None;
-    }
-    written
+    run.finish(report.stats, realtime_priority)
 }
 
 /// Waits until the servo commands zero force with its watchdog stopped (the field reports

@@ -18,6 +18,7 @@
 mod error;
 pub mod field;
 pub mod headless;
+mod headless_run;
 pub mod layers;
 pub mod mapping;
 pub mod metrics;

@@ -145,6 +145,39 @@ struct Report {
     mesh: MeshFigures,
     servo: Vec<ServoFigures>,
     render: Vec<RenderFigures>,
+    patient: PatientFigures,
+}
+
+/// `clem patient` without --scene: generating patients (issue 12: under 3 s each).
+#[derive(Debug, Serialize)]
+struct PatientFigures {
+    seeds: u64,
+    median_ms: f64,
+    max_ms: f64,
+    redraws: u32,
+}
+
+/// Generates patients for seeds 1..=N (N = 5 quick, else 20), one at a time.
+fn bench_patient(quick: bool) -> Result<PatientFigures> {
+    let seeds = if quick { 5 } else { 20 };
+    let mut times = Vec::new();
+    let mut redraws = 0;
+    for seed in 1..=seeds {
+        let t = Instant::now();
+        let p = clem_anatomy::generate_patient(&clem_anatomy::PatientOptions {
+            seed,
+            ..clem_anatomy::PatientOptions::default()
+        })?;
+        times.push(ms(t.elapsed()));
+        redraws += p.redraws;
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(PatientFigures {
+        seeds,
+        median_ms: times[times.len() / 2],
+        max_ms: times.last().copied().unwrap_or(0.0),
+        redraws,
+    })
 }
 
 /// Median wall time of `reps` runs of `f` (after one warm-up run).
@@ -177,7 +210,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         &[100, 200, 300]
     };
-    let bar = ProgressBar::new((sides.len() + grids.len() + 5) as u64);
+    let bar = ProgressBar::new((sides.len() + grids.len() + 6) as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} [{elapsed}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -209,6 +242,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     bar.set_message("render, 1280×720 offscreen");
     let render = bench_render(args.quick);
     bar.inc(1);
+    bar.set_message("patient generator");
+    let patient = bench_patient(args.quick)?;
+    bar.inc(1);
     bar.finish_and_clear();
     let report = Report {
         quick: args.quick,
@@ -218,6 +254,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         mesh,
         servo,
         render,
+        patient,
     };
     if args.json {
         outln!("{}", serde_json::to_string(&report)?)?;
@@ -848,5 +885,14 @@ fn print_report(r: &Report) -> Result<()> {
             )?,
         }
     }
+    let p = &r.patient;
+    outln!()?;
+    outln!(
+        "Patient generator (clem patient, no --scene), seeds 1-{}: median {:.0} ms, max {:.0} ms per patient, {} redraws",
+        p.seeds,
+        p.median_ms,
+        p.max_ms,
+        p.redraws
+    )?;
     Ok(())
 }

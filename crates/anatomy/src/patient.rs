@@ -54,6 +54,15 @@
 //!
 //! **Measurements** ([`Measurements`]) are taken on the generated geometry: the skin's and
 //! vessels' surfaces, the lung's boundary and the labels, never the drawn numbers.
+//!
+//! **Known limits.** The subclavian vein is modelled just below the clavicle (the subclavius
+//! between them), not behind it, so the textbook line from the insertion site to the vein
+//! target is steep: 56–86° to the skin and 53–83° off the notch over seeds 1–60 (the
+//! technique's needle is nearly flat, passing under the clavicle); the score's angle rules
+//! therefore deduct on these paths. The manubrium and sternum are not modelled as bone; the
+//! pectoralis minor, intercostals, scalenes and pleura are labelled muscle. The artery–vein
+//! gap is drawn but measures about 2–3 mm less than drawn where the artery's medial origin
+//! comes near the vein.
 
 use crate::AnatomyError;
 use crate::phantom::{

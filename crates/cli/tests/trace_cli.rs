@@ -266,22 +266,24 @@ fn a_run_a_driver_moves_writes_its_trace_through_the_silence() {
     driver.connect(&address).unwrap();
     driver.set_nonblocking(true).unwrap();
     // From 5 mm in front of the skin (device z = −35 mm; the skin is at −40 mm) the stylus
-    // presses in at 4 mm/s for 1 s (to 1 mm into the skin, short of its puncture), one pose
-    // per ms once clem answers; then the driver falls silent.
+    // presses in at 6 mm/s for 1 s (to 1 mm into the skin, short of its puncture), about one
+    // pose per ms once clem answers; 1.5 s after that answer (by the clock, not by the count
+    // of poses, which a loaded machine stretches) the driver falls silent, well before the
+    // 2.5 s run ends.
     let start = Instant::now();
     let mut seq = 0u64;
-    let mut answered_at = None;
+    let mut answered_at: Option<Instant> = None;
     let mut buf = [0u8; 128];
     loop {
         seq += 1;
         if answered_at.is_none() && driver.recv(&mut buf).is_ok() {
-            answered_at = Some(seq);
+            answered_at = Some(Instant::now());
         }
-        let since = answered_at.map_or(0, |a| seq - a);
-        if since >= 1500 || start.elapsed() > Duration::from_secs(20) {
+        let since_s = answered_at.map_or(0.0, |a| a.elapsed().as_secs_f64());
+        if since_s >= 1.5 || start.elapsed() > Duration::from_secs(20) {
             break;
         }
-        let z = -35.0 - 6.0 * (since as f64 / 1000.0).min(1.0);
+        let z = -35.0 - 6.0 * since_s.min(1.0);
         driver.send(&pose(seq, DVec3::new(0.0, 0.0, z))).unwrap();
         std::thread::sleep(Duration::from_millis(1));
     }

@@ -84,6 +84,10 @@ fn tick_with(
     position_mm: DVec3,
 ) -> ServoState {
     driver.send(position_mm);
+    // Loopback delivery is normally done when `send` returns, but a loaded kernel may defer
+    // it; the device keeps only the newest datagram per tick, so a late one could be
+    // overtaken by the next. A servo period's fraction of waiting makes each tick see its own.
+    std::thread::sleep(std::time::Duration::from_micros(200));
     let s = core.tick(device, field, *k as f64 * DT_S, false);
     *k += 1;
     s

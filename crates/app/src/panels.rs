@@ -282,7 +282,7 @@ pub fn model_section(ui: &mut egui::Ui, state: &mut PanelState, actions: &mut Ve
     let names: Vec<String> = m
         .available
         .iter()
-        .map(|a| format!("{} ({})", a.set, model_name(a)))
+        .map(|a| format!("{} ({})", a.set, a.model_name()))
         .collect();
     for (label, chosen) in [("needle", &mut m.needle), ("finger", &mut m.finger)] {
         ui.horizontal(|ui| {
@@ -338,14 +338,6 @@ fn mm_value(v: &mut f64, lo: f64, hi: f64) -> egui::DragValue<'_> {
         .speed(0.01 * (hi - lo).max(1.0) / 10.0)
         .max_decimals(3)
         .suffix(" mm")
-}
-
-/// `"C-LEM"` or `"continuum"`.
-fn model_name(m: &ToolMaterial) -> &'static str {
-    match m.profile {
-        AnyProfile::Clem(_) => "C-LEM",
-        AnyProfile::Continuum(_) => "continuum",
-    }
 }
 
 /// Skin opacity, stereo mode and rig, tissue visibility, camera reset.

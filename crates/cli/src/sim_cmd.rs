@@ -384,10 +384,7 @@ fn params_json(args: &SimArgs, materials: &MaterialChoice) -> serde_json::Value 
         serde_json::json!({
             "set": m.set,
             "from": if from_file { "file" } else { "shipped" },
-            "model": match m.profile {
-                clem_model::AnyProfile::Clem(_) => "clem",
-                clem_model::AnyProfile::Continuum(_) => "continuum",
-            },
+            "model": m.model_name(),
             "stiffness_n_per_mm": m.stiffness_n_per_mm,
             "source": m.source,
         })

@@ -12,7 +12,7 @@ use crate::session::{Session, SessionConfig};
 use clem_anatomy::Scene;
 use clem_geom::DVec3;
 use clem_haptics::{
-    HapticDevice, SafetyLog, SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats,
+    HapticDevice, SafetyLog, SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats, VirtualClock,
     VirtualDevice, VirtualDeviceConfig,
 };
 use std::path::PathBuf;
@@ -114,17 +114,30 @@ pub fn run_headless(
     config: SessionConfig,
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
+    let (device, duration_s) = scripted_device(scene, script, options, VirtualClock::Real)?;
+    run_device(scene, device, config, options, duration_s + 0.5, true)
+}
+
+/// The virtual device of `options` on `clock`, its hand moved along `script`'s plan on
+/// `scene` (refused when longer than `options.max_duration_s`), and the plan's duration, s.
+pub(crate) fn scripted_device(
+    scene: &Scene,
+    script: &Script,
+    options: &HeadlessOptions,
+    clock: VirtualClock,
+) -> Result<(VirtualDevice, f64), SimError> {
     let trajectory = script.plan(scene)?;
     trajectory.check_duration(options.max_duration_s)?;
     let duration_s = trajectory.duration_s();
     let device = VirtualDevice::scripted_poses(
         VirtualDeviceConfig {
             initial_position_mm: trajectory.start_mm(),
+            clock,
             ..options.device.clone()
         },
         move |t| trajectory.at(t),
     );
-    run_device(scene, device, config, options, duration_s + 0.5, true)
+    Ok((device, duration_s))
 }
 
 /// Runs the session on `scene` for `duration_s` with `device` (in the scene frame) moved by

@@ -25,6 +25,7 @@
 //!
 //! Forces are scaled before the servo's safety filter, whose clamp stays the last guard.
 
+use crate::palpation::PalpationParams;
 use crate::session::SkinMechanics;
 use crate::tissue::NeedleModel;
 use clem_anatomy::TissueRole;
@@ -91,20 +92,20 @@ pub fn needle_peak_n(model: &NeedleModel) -> f64 {
 }
 
 impl HapticMapping {
-    /// The mapping for `device` of the skin `skin` and the needle `needle`, with the finger's
-    /// knee at `knee_depth_mm` (the stiff layer's depth under the clavicle point).
-    /// `bone_stiffness_n_per_mm` and `bone_damping_n_s_per_m` are the tissue's own values
-    /// under the finger (the mapping only lowers the stiffness and raises the damping);
-    /// `skin_damping_n_s_per_m` is the skin's under the finger.
+    /// The mapping for `device` of the skin `skin`, the needle `needle` and the palpation
+    /// `palpation` (whose bone stiffness and damping are the tissue's own: the mapping only
+    /// lowers the one and raises the other), with the finger's knee at `knee_depth_mm` (the
+    /// stiff layer's depth under the clavicle point).
     pub fn derive(
         device: &Capabilities,
         skin: &SkinMechanics,
         needle: &NeedleModel,
+        palpation: &PalpationParams,
         knee_depth_mm: f64,
-        finger_bone: (f64, f64),
-        skin_damping_n_s_per_m: f64,
     ) -> Self {
-        let (bone_stiffness_n_per_mm, bone_damping_n_s_per_m) = finger_bone;
+        let bone_stiffness_n_per_mm = palpation.bone_stiffness_n_per_mm;
+        let bone_damping_n_s_per_m = palpation.bone_damping_n_s_per_m;
+        let skin_damping_n_s_per_m = palpation.skin.damping_n_s_per_m;
         let peak = positive_or_inf(device.max_force_n);
         let k_device = positive_or_inf(device.max_stiffness_n_per_mm);
         let knee_depth_mm = if knee_depth_mm.is_finite() && knee_depth_mm > 0.0 {

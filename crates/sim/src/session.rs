@@ -49,6 +49,14 @@ impl ToolMaterial {
             stiffness_n_per_mm,
         })
     }
+
+    /// The model's name as parameter files write it: `"clem"` or `"continuum"`.
+    pub fn model_name(&self) -> &'static str {
+        match self.profile {
+            AnyProfile::Clem(_) => "clem",
+            AnyProfile::Continuum(_) => "continuum",
+        }
+    }
 }
 
 /// The skin's mechanics for the tools: the needle's and the fingertip's parameter sets.
@@ -234,12 +242,8 @@ impl Session {
             &config.device,
             &config.skin,
             &config.needle,
+            &config.palpation,
             knee_depth_mm,
-            (
-                config.palpation.bone_stiffness_n_per_mm,
-                config.palpation.bone_damping_n_s_per_m,
-            ),
-            config.palpation.skin.damping_n_s_per_m,
         );
         let mut needle_model = config.needle.clone();
         needle_model.axial_damping_n_s_per_m = mapping.needle_axial_damping_n_s_per_m;

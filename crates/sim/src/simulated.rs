@@ -10,14 +10,12 @@
 //! have no meaning here and are left at zero in [`RunResult::servo`], apart from the ticks.
 
 use crate::SimError;
-use crate::headless::{HeadlessOptions, RECORD_CHANNEL, RunResult};
+use crate::headless::{HeadlessOptions, RECORD_CHANNEL, RunResult, scripted_device};
 use crate::headless_run::HeadlessRun;
 use crate::script::Script;
 use crate::session::SessionConfig;
 use clem_anatomy::Scene;
-use clem_haptics::{
-    HapticDevice, ServoCore, ServoStats, VirtualClock, VirtualDevice, VirtualDeviceConfig,
-};
+use clem_haptics::{HapticDevice, ServoCore, ServoStats, VirtualClock};
 use std::time::Duration;
 
 /// The simulated servo period, s: exactly the 1 kHz of [`clem_haptics::ServoConfig`]'s
@@ -33,23 +31,19 @@ pub fn run_simulated(
     config: SessionConfig,
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
-    let trajectory = script.plan(scene)?;
-    trajectory.check_duration(options.max_duration_s)?;
-    let until_s = trajectory.duration_s() + 0.5;
-    let mut device = VirtualDevice::scripted_poses(
-        VirtualDeviceConfig {
-            initial_position_mm: trajectory.start_mm(),
-            clock: VirtualClock::Stepped {
-                dt_s: SIMULATED_TICK_S,
-            },
-            ..options.device.clone()
+    let (mut device, duration_s) = scripted_device(
+        scene,
+        script,
+        options,
+        VirtualClock::Stepped {
+            dt_s: SIMULATED_TICK_S,
         },
-        move |t| trajectory.at(t),
-    );
+    )?;
+    let until_s = duration_s + 0.5;
     // The forces are mapped for the device that renders them, as in a real-time run.
     let capabilities = device.capabilities();
+    let mut core = ServoCore::new(&options.servo, &capabilities);
     let (mut run, mut field) = HeadlessRun::start(scene, config, capabilities, options)?;
-    let mut core = ServoCore::new(&options.servo, &device.capabilities());
     let frame_s = 1.0 / options.frame_hz.clamp(1.0, 1000.0);
     let mut next_frame_s = 0.0;
     let mut finished_at = None;

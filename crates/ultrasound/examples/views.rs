@@ -1,0 +1,83 @@
+//! Writes the short-axis, long-axis, compressed and needle views of the built-in phantom to a
+//! folder (default `.`): `cargo run -p clem-ultrasound --release --example views -- DIR`.
+
+use clem_anatomy::{builtin_scene, default_cache_root, scene::landmark};
+use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let dir = std::env::args().nth(1).unwrap_or_else(|| ".".to_owned());
+    let (scene, _) = builtin_scene(default_cache_root().as_deref())?;
+    for t in &scene.tissues {
+        println!(
+            "{} {:?} {} tris {:?}",
+            t.name,
+            t.role,
+            t.mesh.triangle_count(),
+            t.mesh.bounds()
+        );
+    }
+    for (n, p) in &scene.landmarks {
+        println!("{n} {p}");
+    }
+    let us = UltrasoundScene::new(&scene)?;
+    let site = scene
+        .landmark(landmark::INSERTION_SITE)
+        .ok_or("no insertion site")?;
+    let vein = scene
+        .landmark(landmark::VEIN_TARGET)
+        .ok_or("no vein target")?;
+    let clav = scene
+        .landmark(landmark::CLAVICLE_POINT)
+        .ok_or("no clavicle point")?;
+    let imaging = Imaging {
+        width_px: 384,
+        height_px: 384,
+        ..Imaging::default()
+    };
+    let shots: Vec<(&str, clem_geom::DVec3, PlaneKind, f64, Option<f64>)> = vec![
+        ("short", site, PlaneKind::Short, 0.0, None),
+        ("long", site, PlaneKind::Long, 0.0, None),
+        ("compressed", site, PlaneKind::Short, 8.0, None),
+        ("clavicle", clav, PlaneKind::Short, 0.0, None),
+        ("needle", site, PlaneKind::Needle, 0.0, Some(0.0)),
+    ];
+    for (name, at, plane, press, needle_extra) in shots {
+        let needle = match needle_extra {
+            Some(_) => {
+                let entry = site + (site - vein).normalize() * 0.0;
+                let d = vein.distance(entry);
+                Some(us.needle(entry, vein, d)?)
+            }
+            None => None,
+        };
+        let pose = us.place_probe(at, plane, needle.as_ref())?;
+        let req = FrameRequest {
+            pose,
+            press_mm: press,
+            needle,
+            time_s: 0.0,
+            imaging,
+        };
+        let t = std::time::Instant::now();
+        let frame = us.render(&req)?;
+        println!(
+            "{name}: {:.1} ms, wall {:?}, force {:.2} N, vessels {:?}",
+            t.elapsed().as_secs_f64() * 1e3,
+            frame.vein_wall,
+            frame.probe_force_n,
+            frame.vessels
+        );
+        for s in &frame.structures {
+            println!(
+                "   {} {:?} {:?} {:.1} mm2",
+                s.name, s.role, s.centre_px, s.area_mm2
+            );
+        }
+        println!(
+            "   tip {:?} el {:?}",
+            frame.needle_tip_px, frame.needle_tip_elevation_mm
+        );
+        frame.to_image().save(format!("{dir}/us-{name}.png"))?;
+    }
+    Ok(())
+}

@@ -9,11 +9,11 @@ use clem_render::primitives::uv_sphere_mesh;
 
 fn print(name: &str, c: &FrameCost) {
     println!(
-        "{name}: {} skin vertices, {} triangles; per frame the Deformer's changed range spans {:.0} \
-         vertices, {:.0} uploaded in {:.0} runs",
+        "{name}: {} skin vertices, {} triangles; per frame the deformation moves {:.0} vertices, \
+         {:.0} uploaded in {:.0} runs",
         c.skin_vertices,
         c.scene_triangles,
-        c.changed_range_mean,
+        c.moved_vertices_mean,
         c.uploaded_vertices_mean,
         c.upload_runs_mean
     );

@@ -9,16 +9,13 @@ use crate::material::{FINGER_SET, MaterialChoice, NEEDLE_SET, choose_materials};
 use crate::panels::{self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle};
 use crate::status::{DeviceMonitor, DeviceStatus};
 use crate::view3d::{
-    SceneMeshes, ViewTexture, add_scene, apply_materials, apply_snapshot, frame_desc, home_camera,
+    SceneMeshes, ViewTexture, add_scene, apply_frame, apply_materials, frame_desc, home_camera,
     pick_ray,
 };
 use anyhow::{Context, Result, anyhow, bail};
-use clem_haptics::{DeviceModel, HapticDevice, Servo, ServoConfig, ServoHandle, ServoState};
+use clem_haptics::{DeviceModel, HapticDevice};
 use clem_render::{Camera, FrameDesc, Renderer, StereoMode};
-use clem_sim::{
-    Session, SessionConfig, SessionView, SkinView, Snapshot, Tracer, session_field, trace_channel,
-};
-use crossbeam_channel::Receiver;
+use clem_sim::{LiveOptions, LiveSession, SessionConfig, Snapshot};
 use eframe::egui;
 use eframe::egui_wgpu;
 use std::ffi::OsStr;
@@ -307,16 +304,12 @@ struct Trainer {
     camera: Option<Camera>,
     camera_drag: Option<egui::Pos2>,
     stylus: Stylus,
-    servo: Option<ServoHandle>,
-    /// Every servo tick's state (for the device status: a trip lasts a few ticks; and the
-    /// force plot's trace).
-    records: Option<Receiver<ServoState>>,
-    /// Pairs each servo tick's state with the session's facts of the tick (the force trace).
-    tracer: Tracer,
+    /// The servo with the session, the deformed skin; every servo tick's state (for the
+    /// device status: a trip lasts a few ticks; and the force plot's trace).
+    live: LiveSession,
     device_monitor: DeviceMonitor,
     /// The device status last written to stderr, and when.
     reported_status: Option<(DeviceStatus, Instant)>,
-    view: SessionView,
     hand: Option<HandDriver>,
     device_choice: DeviceChoice,
     device_model: DeviceModel,
@@ -351,8 +344,14 @@ impl Trainer {
             setter,
             label,
         } = device.place(stylus.target_mm(), prepared.start_mm);
-        let (mut servo, view, tracer, mapping) = start_servo(&prepared, device)?;
-        let records = servo.take_records();
+        let live = LiveSession::start(
+            &prepared.scene,
+            device,
+            prepared.config.clone(),
+            LiveOptions::default(),
+        )
+        .context("cannot start a session on this scene")?;
+        let mapping = live.mapping().describe();
         let tissues = prepared
             .scene
             .tissues
@@ -379,12 +378,9 @@ impl Trainer {
             camera: None,
             camera_drag: None,
             stylus,
-            servo: Some(servo),
-            records,
-            tracer,
+            live,
             device_monitor: DeviceMonitor::new(),
             reported_status: None,
-            view,
             hand: setter
                 .map(|s| HandDriver::spawn(s, stylus))
                 .transpose()
@@ -405,37 +401,51 @@ impl Trainer {
 
     /// Stops the servo and starts it again with a new session. The virtual handle starts
     /// afresh at the hover point, out of the skin; a real device is kept (the trainee should
-    /// take the stylus out of the skin first: a new session starts where it is).
+    /// take the stylus out of the skin first: a new session starts where it is), or opened
+    /// again when its servo ended in an error.
     fn restart(&mut self) -> Result<()> {
         self.stylus.withdraw_now();
-        let stopped = self.servo.take().map(ServoHandle::stop);
-        let device = match stopped {
-            Some(Ok(report)) if self.device_choice != DeviceChoice::Virtual => report.device,
-            _ => {
-                let opened = open_device(
-                    &self.device_choice,
-                    self.device_model,
-                    self.stylus.target_mm(),
-                    self.prepared.start_mm,
-                )?;
-                self.hand = opened
-                    .setter
-                    .map(|s| HandDriver::spawn(s, self.stylus))
-                    .transpose()
-                    .context("cannot start the virtual hand")?;
-                opened.device
-            }
-        };
-        let (mut servo, view, tracer, mapping) = start_servo(&self.prepared, device)?;
+        let device = self.fresh_virtual_device()?;
+        if let Err(e) = self.live.restart(&self.prepared.scene, device) {
+            eprintln!("clem trainer: {e}; opening the device again");
+            let device = self.open_device()?;
+            self.live.restart(&self.prepared.scene, Some(device))?;
+        }
+        self.after_restart();
+        Ok(())
+    }
+
+    /// A new virtual device (with its hand at the hover point) when the device is virtual.
+    fn fresh_virtual_device(&mut self) -> Result<Option<Box<dyn HapticDevice>>> {
+        if self.device_choice != DeviceChoice::Virtual {
+            return Ok(None);
+        }
+        self.open_device().map(Some)
+    }
+
+    /// Opens the chosen device at the stylus (and the virtual hand for it).
+    fn open_device(&mut self) -> Result<Box<dyn HapticDevice>> {
+        let opened = open_device(
+            &self.device_choice,
+            self.device_model,
+            self.stylus.target_mm(),
+            self.prepared.start_mm,
+        )?;
+        self.hand = opened
+            .setter
+            .map(|s| HandDriver::spawn(s, self.stylus))
+            .transpose()
+            .context("cannot start the virtual hand")?;
+        Ok(opened.device)
+    }
+
+    /// The panel and the monitor after the live session started a new attempt.
+    fn after_restart(&mut self) {
+        let mapping = self.live.mapping().describe();
         self.panel.model.mapping = mapping.clone();
         self.panel.applied.mapping = mapping;
-        self.records = servo.take_records();
-        self.tracer = tracer;
         self.device_monitor.reset();
-        self.servo = Some(servo);
-        self.view = view;
         self.panel.plot.clear();
-        Ok(())
     }
 
     fn apply_model(&mut self) -> Result<()> {
@@ -444,25 +454,14 @@ impl Trainer {
             .model
             .to_mechanics()
             .map_err(|e| anyhow!("{e}"))?;
-        let skin = &self.prepared.scene.tissues[self.prepared.skin_index].mesh;
-        let skin_view = SkinView::new(skin, mechanics.clone()).context("cannot index the skin")?;
-        let config = SessionConfig {
-            device: self.prepared.config.device.clone(),
-            ..SessionConfig::with_skin(mechanics)
-        };
-        // Put the drawn skin back at rest before the deformer is replaced.
-        let rest = Snapshot::default();
-        apply_snapshot(
-            &mut self.renderer,
-            &self.meshes,
-            &mut self.prepared.skin_view,
-            &mut self.prepared.uploader,
-            &rest,
-        )?;
-        self.prepared.skin_view = skin_view;
-        self.prepared.config = config;
+        self.stylus.withdraw_now();
+        let device = self.fresh_virtual_device()?;
+        self.live
+            .apply(&self.prepared.scene, mechanics, device)
+            .context("cannot apply the parameter sets")?;
         self.panel.applied = self.panel.model.clone();
-        self.restart()
+        self.after_restart();
+        Ok(())
     }
 
     fn handle(&mut self, action: PanelAction) {
@@ -474,13 +473,7 @@ impl Trainer {
                 Ok(())
             }
             PanelAction::EmergencyStop(engage) => {
-                if let Some(s) = &self.servo {
-                    if engage {
-                        s.emergency_stop();
-                    } else {
-                        s.reset_emergency_stop();
-                    }
-                }
+                self.live.set_emergency_stop(engage);
                 Ok(())
             }
         };
@@ -529,15 +522,12 @@ impl Trainer {
     /// Takes the servo's states since the last frame into the device monitor; writes the
     /// device status to stderr when it changes (at most one line a second).
     fn watch_device(&mut self) -> DeviceStatus {
-        if let Some(records) = &self.records {
-            for state in records.try_iter() {
-                self.device_monitor.observe(&state);
-                self.panel.plot.push(&self.tracer.row(&state));
-            }
-        }
-        if let Some(h) = &mut self.servo {
-            self.device_monitor.observe(&h.state());
-        }
+        let (monitor, plot) = (&mut self.device_monitor, &mut self.panel.plot);
+        self.live.drain_ticks(|state, row| {
+            monitor.observe(state);
+            plot.push(row);
+        });
+        self.device_monitor.observe(&self.live.state());
         let status = self.device_monitor.status();
         let now = Instant::now();
         let changed = self
@@ -552,21 +542,10 @@ impl Trainer {
 
     fn readout(&mut self, s: &Snapshot) -> Readout {
         let device_status = self.watch_device();
-        let (servo, estop) = match &mut self.servo {
-            Some(h) => {
-                let stats = h.stats();
-                (
-                    (stats.ticks > 0).then_some(stats),
-                    h.emergency_stop_switch().is_engaged(),
-                )
-            }
-            None => (None, false),
-        };
+        let servo = self.live.servo_stats();
+        let estop = self.live.emergency_stop_engaged();
         // What the device renders (after the mapping and the safety), not the field's force.
-        let commanded = self
-            .servo
-            .as_mut()
-            .map_or(clem_geom::DVec3::ZERO, |h| h.state().force_n);
+        let commanded = self.live.state().force_n;
         let (force_n, axial_n, tissue_force_n) =
             panels::shown_forces(commanded, self.panel.plot.latest());
         Readout {
@@ -590,8 +569,15 @@ impl Trainer {
 
     fn frame(&mut self, ui: &mut egui::Ui, rs: &egui_wgpu::RenderState) {
         let started = Instant::now();
-        // The one snapshot this frame draws, plots and shows (the servo renders its force).
-        let snapshot = self.view.latest();
+        // The one snapshot this frame draws, plots and shows (the servo renders its force),
+        // with the skin deformed for it and its moved vertices uploaded.
+        let snapshot = match self.live_frame() {
+            Ok(s) => s,
+            Err(e) => {
+                self.error = Some(format!("{e:#}"));
+                self.live.snapshot()
+            }
+        };
         self.panel.readout = self.readout(&snapshot);
         let mut actions = Vec::new();
         self.keyboard(ui, &mut actions);
@@ -625,6 +611,20 @@ impl Trainer {
             );
         }
         ui.ctx().request_repaint();
+    }
+
+    /// The live session's frame: the skin's moved vertices uploaded, the tools placed; returns
+    /// the frame's snapshot.
+    fn live_frame(&mut self) -> Result<Snapshot> {
+        let frame = self.live.frame().context("cannot deform the skin")?;
+        let uploaded = apply_frame(
+            &mut self.renderer,
+            &self.meshes,
+            &mut self.prepared.uploader,
+            &frame,
+        )?;
+        self.panel.readout.uploaded_vertices = uploaded.map_or(0, |u| u.vertices);
+        Ok(frame.snapshot)
     }
 
     fn view_3d(
@@ -724,14 +724,6 @@ impl Trainer {
             self.panel.skin_opacity,
             self.panel.tissues.iter().map(|t| t.visible),
         )?;
-        let uploaded = apply_snapshot(
-            &mut self.renderer,
-            &self.meshes,
-            &mut self.prepared.skin_view,
-            &mut self.prepared.uploader,
-            snapshot,
-        )?;
-        self.panel.readout.uploaded_vertices = uploaded.map_or(0, |u| u.vertices);
         ViewTexture::ensure(&mut self.texture, &self.renderer, rs, width, height);
         if let Some(tex) = &self.texture {
             // A pass egui will discard is not shown: skip the drawing.
@@ -786,39 +778,8 @@ impl Trainer {
     }
 }
 
-/// Servo ticks the record channel holds: 4 s at 1 kHz, so that frames as slow as software
-/// rendering draws them miss none (more are dropped and counted by the servo).
-const RECORD_CAPACITY: usize = 4096;
-
 /// The shortest interval between two device status lines on stderr.
 const STATUS_LINE_EVERY: Duration = Duration::from_secs(1);
-
-/// Starts the servo with a new session of the prepared scene on `device`; every tick's state
-/// goes to its record channel (for the device status and, with the session's facts the
-/// tracer takes, the force plot).
-fn start_servo(
-    prepared: &PreparedScene,
-    device: Box<dyn HapticDevice>,
-) -> Result<(ServoHandle, SessionView, Tracer, String)> {
-    // The forces are mapped for the device that renders them (its own limits).
-    let config = SessionConfig {
-        device: device.capabilities(),
-        ..prepared.config.clone()
-    };
-    let session =
-        Session::new(&prepared.scene, config).context("cannot start a session on this scene")?;
-    let mapping = session.mapping().describe();
-    let (mut field, view) = session_field(session, None);
-    let (facts, tracer) = trace_channel();
-    field.trace_to(facts);
-    let config = ServoConfig {
-        record_capacity: RECORD_CAPACITY,
-        record_every_ticks: 1,
-        ..ServoConfig::default()
-    };
-    let servo = Servo::spawn(device, field, config).context("cannot start the servo")?;
-    Ok((servo, view, tracer, mapping))
-}
 
 /// Wheel notches this frame (positive: wheel turned up / away from the user).
 fn wheel_notches(i: &egui::InputState) -> f64 {

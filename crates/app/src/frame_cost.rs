@@ -1,18 +1,20 @@
-//! The trainer's per-frame CPU cost without a window, for `clem bench`: the same per-frame
-//! path as the window — the skin's deformation for a contact (`SkinView::update`), the
+//! The trainer's per-frame CPU cost without a window, for `clem bench`: the same runtime and
+//! per-frame path as the window — a [`LiveSession`] whose servo runs the session on a virtual
+//! device, its frame (the skin deformed for the snapshot's contact, the moved vertices), the
 //! upload of the moved vertices with their normals (`view3d::SkinUploader` on an offscreen
 //! renderer), and a headless egui pass of the side panel (layout and tessellation) — over a
-//! synthetic press that moves around the insertion site.
+//! synthetic palpation that moves around the insertion site.
 
 use crate::loading::prepare;
 use crate::panels::{self, PanelState, Readout, TissueToggle};
-use crate::view3d::{add_scene, frame_desc, home_camera, place_tools};
+use crate::view3d::{add_scene, apply_frame, frame_desc, home_camera};
 use anyhow::Result;
 use clem_anatomy::Scene;
+use clem_haptics::{BUTTON_2, VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget};
 use clem_render::{OffscreenRenderer, StereoMode};
-use clem_sim::{SessionConfig, Snapshot, ToolMode};
+use clem_sim::needle::orientation_for;
+use clem_sim::{LiveClock, LiveOptions, LiveSession, SessionConfig};
 use eframe::egui;
-use glam::DVec3;
 use std::time::{Duration, Instant};
 
 /// How the measurement runs.
@@ -93,8 +95,8 @@ pub struct FrameCost {
     pub uploaded_vertices_mean: f64,
     /// Mean separate writes per frame.
     pub upload_runs_mean: f64,
-    /// Mean length of the one index range the Deformer reports as changed.
-    pub changed_range_mean: f64,
+    /// Mean skin vertices the deformation moved per frame (exactly, from the live session).
+    pub moved_vertices_mean: f64,
     /// Deforming the skin ([`clem_sim::SkinView::update`]).
     pub deform: Quantiles,
     /// Finding the moved vertices, their normals and upload ([`crate::view3d::SkinUploader`]),
@@ -132,7 +134,7 @@ impl FrameCost {
             "scene_triangles": self.scene_triangles,
             "uploaded_vertices_mean": self.uploaded_vertices_mean,
             "upload_runs_mean": self.upload_runs_mean,
-            "changed_range_mean": self.changed_range_mean,
+            "moved_vertices_mean": self.moved_vertices_mean,
             "deform": self.deform.json(),
             "upload": self.upload.json(),
             "ui": self.ui.json(),
@@ -181,51 +183,45 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
     panel.stereo.mode = options.stereo;
     let desc = frame_desc(w, h, camera, &panel.stereo);
 
-    let into = -prepared.start_normal;
-    let warmup = 3;
+    // The trainer's runtime: a live session on a virtual device whose hand palpates around
+    // the start point, on the simulated clock (the servo's ticks are not timed: in the window
+    // they run on their own thread).
+    let mut live = LiveSession::start(
+        &prepared.scene,
+        Box::new(synthetic_press(&prepared)),
+        prepared.config.clone(),
+        LiveOptions {
+            clock: LiveClock::Simulated,
+            ..LiveOptions::default()
+        },
+    )?;
+    let warmup = 3 + SETTLE_FRAMES;
     let total = options.frames.max(1) + warmup;
     let (mut deform, mut upload, mut ui, mut cpu, mut render) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut uploaded_sum, mut runs_sum, mut span_sum) = (0usize, 0usize, 0usize);
+    let (mut uploaded_sum, mut runs_sum, mut moved_sum) = (0usize, 0usize, 0usize);
     for i in 0..total {
-        let snapshot = synthetic_press(&prepared, into, i);
+        live.advance_to(i as f64 / 60.0);
+        let plot = &mut panel.plot;
+        live.drain_ticks(|_, row| plot.push(row));
         let t0 = Instant::now();
-        let changed = prepared.skin_view.update(&snapshot)?;
+        let frame = live.frame()?;
         let t1 = Instant::now();
-        let changed_span = changed.as_ref().map_or(0, |r| r.len());
-        // What `view3d::apply_snapshot` does, split so that the two parts are timed apart.
-        let uploaded = match changed {
-            Some(range) => Some(prepared.uploader.upload(
-                &mut renderer,
-                meshes.skin(),
-                prepared.skin_view.positions(),
-                range,
-            )?),
-            None => None,
-        };
-        place_tools(&mut renderer, &meshes, &snapshot)?;
+        let moved = frame.moved.len();
+        let uploaded = apply_frame(&mut renderer, &meshes, &mut prepared.uploader, &frame)?;
+        let snapshot = frame.snapshot;
         let t2 = Instant::now();
         panel.readout = Readout {
             mode: snapshot.mode,
             depth_mm: snapshot.depth_mm,
             force_n: snapshot.force_n.length(),
             axial_n: snapshot.axial_n,
-            in_contact: true,
+            in_contact: snapshot.skin_contact.is_some(),
             metrics: snapshot.metrics,
             device: "synthetic".to_owned(),
             uploaded_vertices: uploaded.as_ref().map_or(0, |u| u.vertices),
             ..Readout::default()
         };
-        // The trace row of the synthetic tick (an ideal device: rendered as the tissue's).
-        panel.plot.push(&clem_sim::TraceRow {
-            time_s: snapshot.time_s,
-            tool: Some(snapshot.mode),
-            depth_mm: snapshot.depth_mm,
-            force_n: -snapshot.axial_n,
-            rendered_force_n: -snapshot.axial_n,
-            tissue: None,
-            events: [None, None],
-        });
         let raw = egui::RawInput {
             screen_rect: Some(egui::Rect::from_min_size(
                 egui::Pos2::ZERO,
@@ -260,13 +256,15 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
             }
             uploaded_sum += uploaded.as_ref().map_or(0, |u| u.vertices);
             runs_sum += uploaded.as_ref().map_or(0, |u| u.runs);
-            span_sum += changed_span;
+            moved_sum += moved;
         }
     }
     let frames = total - warmup;
+    let skin_vertices = live.skin().positions().len();
+    live.finish(|_, _| {})?;
     Ok(FrameCost {
         frames,
-        skin_vertices: prepared.skin_view.positions().len(),
+        skin_vertices,
         scene_triangles: prepared
             .scene
             .tissues
@@ -275,7 +273,7 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
             .sum(),
         uploaded_vertices_mean: uploaded_sum as f64 / frames as f64,
         upload_runs_mean: runs_sum as f64 / frames as f64,
-        changed_range_mean: span_sum as f64 / frames as f64,
+        moved_vertices_mean: moved_sum as f64 / frames as f64,
         deform: Quantiles::of(&deform),
         upload: Quantiles::of(&upload),
         ui: Quantiles::of(&ui),
@@ -286,34 +284,41 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
     })
 }
 
-/// Frame `i` of the synthetic press: a needle dent 2–8 mm deep whose contact circles 4 mm
-/// around the start point, so that each frame moves a new set of vertices. (Switching
-/// between needle and finger changes the Deformer's radius and rebuilds its grid: a one-off
-/// cost when the trainee presses P, left out here.)
-fn synthetic_press(p: &crate::loading::PreparedScene, into: DVec3, i: usize) -> Snapshot {
-    let phase = i as f64 / 60.0;
+/// Frames (of 1/60 s) the hand takes to come down onto the skin before the measured ones.
+const SETTLE_FRAMES: usize = 30;
+
+/// The synthetic press: a virtual device (the Touch's limits, simulated clock) whose hand
+/// holds the palpation button and comes down onto the skin at the start point, then presses
+/// 1–4 mm deep while circling 4 mm around it, so that each frame moves a new set of vertices.
+/// (Switching between needle and finger changes the Deformer's radius and rebuilds its grid: a
+/// one-off cost when the trainee presses P, left out here.)
+fn synthetic_press(p: &crate::loading::PreparedScene) -> VirtualDevice {
+    let into = -p.start_normal;
     let side = into.any_orthonormal_vector();
     let up = into.cross(side);
-    let offset = 4.0 * (side * (phase * 3.0).cos() + up * (phase * 3.0).sin());
-    let aim = p.start_mm + offset;
-    let rest = p
-        .caster
-        .cast(aim - 50.0 * into, into, 100.0)
-        .map_or(aim, |h| h.point);
-    let depth = 5.0 + 3.0 * (phase * 5.0).sin();
-    let tip = rest + depth * into;
-    let mode = ToolMode::Needle;
-    Snapshot {
-        tick: i as u64 + 1,
-        time_s: phase,
-        tip_mm: tip,
-        direction: into,
-        mode,
-        force_n: -0.34 * depth * into,
-        axial_n: -0.34 * depth,
-        depth_mm: depth,
-        skin_contact: Some((rest, tip)),
-        dent_mode: mode,
-        ..Snapshot::default()
-    }
+    let start = p.start_mm;
+    let hover = start - 5.0 * into;
+    let settle_s = SETTLE_FRAMES as f64 / 60.0;
+    let config = VirtualDeviceConfig {
+        initial_position_mm: hover,
+        clock: VirtualClock::Stepped {
+            dt_s: clem_sim::live::SIMULATED_TICK_S,
+        },
+        ..VirtualDeviceConfig::default()
+    };
+    VirtualDevice::scripted_poses(config, move |t| {
+        let position_mm = if t < settle_s {
+            hover + (t / settle_s) * 7.5 * into
+        } else {
+            let phase = t - settle_s;
+            let offset = 4.0 * (side * (phase * 3.0).cos() + up * (phase * 3.0).sin());
+            let depth = 2.5 + 1.5 * (phase * 5.0).sin();
+            start + offset + depth * into
+        };
+        VirtualTarget {
+            position_mm,
+            orientation: orientation_for(into),
+            buttons: BUTTON_2,
+        }
+    })
 }

@@ -9,7 +9,7 @@ use clem_anatomy::{
     scene::landmark, scene_from_ct,
 };
 use clem_geom::RayCaster;
-use clem_sim::{SessionConfig, SkinView};
+use clem_sim::SessionConfig;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc::{Receiver, TryRecvError, channel};
@@ -56,8 +56,6 @@ pub struct PreparedScene {
     pub skin_index: usize,
     /// The session configuration (shipped parameters).
     pub config: SessionConfig,
-    /// The skin's deformer.
-    pub skin_view: SkinView,
     /// Ray casts against the skin at rest (hover picking).
     pub caster: RayCaster,
     /// Uploads the skin's moved vertices and their normals.
@@ -118,7 +116,6 @@ pub fn prepare(scene: Scene, config: SessionConfig) -> Result<PreparedScene> {
         .position(|t| t.role == clem_anatomy::TissueRole::Skin)
         .with_context(|| format!("scene '{}' has no tissue with role skin", scene.name))?;
     let skin = &scene.tissues[skin_index].mesh;
-    let skin_view = SkinView::new(skin, config.skin.clone()).context("cannot index the skin")?;
     let caster = RayCaster::new(skin).context("cannot index the skin for picking")?;
     let uploader = SkinUploader::new(skin);
     let (start_mm, start_normal) = start_point(&scene, &caster);
@@ -126,7 +123,6 @@ pub fn prepare(scene: Scene, config: SessionConfig) -> Result<PreparedScene> {
         scene,
         skin_index,
         config,
-        skin_view,
         caster,
         uploader,
         start_mm,

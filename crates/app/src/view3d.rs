@@ -2,11 +2,12 @@
 //! the servo's snapshot (skin deformation, needle, tip), and the egui side (an offscreen
 //! texture shown as a native egui texture, picking rays through the cursor).
 //!
-//! **Visual–haptic agreement.** [`apply_snapshot`] takes one [`Snapshot`] — the servo thread's
-//! latest published state, the same one whose force the device is rendering — deforms the
-//! skin for its contact with the session's own profile ([`SkinView`]), uploads only the
-//! vertices that moved (with the normals around them, [`SkinUploader`]) and places the needle
-//! and the tip marker at its tool pose. Nothing of what is drawn comes from the mouse directly.
+//! **Visual–haptic agreement.** [`apply_frame`] takes one [`LiveFrame`] — the servo thread's
+//! latest published snapshot, the same one whose force the device is rendering, with the skin
+//! deformed for its contact with the session's own profile ([`clem_sim::SkinView`]) — uploads
+//! only the vertices that moved (with the normals around them, [`SkinUploader`]) and places
+//! the needle and the tip marker at its tool pose. Nothing of what is drawn comes from the
+//! mouse directly.
 
 use crate::panels::StereoSettings;
 use anyhow::{Context, Result};
@@ -16,7 +17,7 @@ use clem_render::primitives::needle_transform;
 use clem_render::{
     Camera, Eye, FrameDesc, Material, MeshHandle, OutputTexture, Renderer, VertexNormals,
 };
-use clem_sim::{SkinView, Snapshot, ToolMode};
+use clem_sim::{LiveFrame, Snapshot, ToolMode};
 use eframe::egui;
 use glam::{DMat4, DQuat, DVec3};
 use std::ops::Range;
@@ -142,16 +143,14 @@ pub struct UploadStats {
     pub span: Range<usize>,
 }
 
-/// Uploads only the skin vertices a deformation moved, with their normals: the Deformer
-/// reports one changed index range, which on a mesh whose vertex order is not spatial spans
-/// far more vertices than moved; the uploader finds the moved ones in it (against what the
-/// GPU holds), adds their edge neighbours (whose normals change too) and writes the result as
-/// runs of nearby indices.
+/// Uploads only the skin vertices a deformation moved, with their normals: the live
+/// session reports exactly the vertices that moved ([`LiveFrame::moved`]); the uploader adds
+/// their edge neighbours (whose normals change too) and writes the result as runs of nearby
+/// indices. No copy of the skin is kept to compare against.
 #[derive(Debug)]
 pub struct SkinUploader {
     normals: VertexNormals,
     adjacency: clem_geom::Adjacency,
-    shown: Vec<DVec3>,
     stamp: Vec<u32>,
     frame: u32,
     affected: Vec<u32>,
@@ -164,7 +163,6 @@ impl SkinUploader {
         Self {
             normals: VertexNormals::new(skin),
             adjacency: skin.adjacency(),
-            shown: skin.positions().to_vec(),
             stamp: vec![0; skin.vertex_count()],
             frame: 0,
             affected: Vec::new(),
@@ -172,41 +170,29 @@ impl SkinUploader {
         }
     }
 
-    /// The positions the GPU holds, mm.
-    pub fn shown(&self) -> &[DVec3] {
-        &self.shown
-    }
-
-    /// Uploads the vertices of `changed` whose positions differ from the ones shown.
+    /// Uploads the vertices `moved` (indices into `positions`, repeats allowed) and their
+    /// neighbours, with the normals around them.
     pub fn upload(
         &mut self,
         renderer: &mut Renderer,
         skin: MeshHandle,
         positions: &[DVec3],
-        changed: Range<usize>,
+        moved: &[u32],
     ) -> Result<UploadStats> {
-        if positions.len() != self.shown.len() {
+        if positions.len() != self.stamp.len() {
             anyhow::bail!(
                 "the skin has {} vertices but the uploader {}",
                 positions.len(),
-                self.shown.len()
+                self.stamp.len()
             );
         }
         self.frame = self.frame.wrapping_add(1).max(1);
         self.affected.clear();
-        let end = changed.end.min(positions.len());
-        let start = changed.start.min(end);
-        for (i, (p, shown)) in positions[start..end]
-            .iter()
-            .zip(&mut self.shown[start..end])
-            .enumerate()
-        {
-            if p == shown {
-                continue;
+        for &i in moved {
+            if i as usize >= positions.len() {
+                anyhow::bail!("moved vertex {i} of a skin of {} vertices", positions.len());
             }
-            *shown = *p;
-            let i = start + i;
-            for &v in std::iter::once(&(i as u32)).chain(self.adjacency.neighbours(i)) {
+            for &v in std::iter::once(&i).chain(self.adjacency.neighbours(i as usize)) {
                 if self.stamp[v as usize] != self.frame {
                     self.stamp[v as usize] = self.frame;
                     self.affected.push(v);
@@ -241,26 +227,21 @@ impl SkinUploader {
     }
 }
 
-/// The frame's update from one snapshot: deforms the skin for its contact, uploads the moved
-/// vertices with the normals around them ([`SkinUploader`]) and places the tools. Returns
+/// The frame's update from one [`LiveFrame`]: uploads the skin vertices that moved with the
+/// normals around them ([`SkinUploader`]) and places the tools at the snapshot's pose. Returns
 /// what was uploaded (`None`: the skin did not change).
-pub fn apply_snapshot(
+pub fn apply_frame(
     renderer: &mut Renderer,
     meshes: &SceneMeshes,
-    skin_view: &mut SkinView,
     uploader: &mut SkinUploader,
-    snapshot: &Snapshot,
+    frame: &LiveFrame<'_>,
 ) -> Result<Option<UploadStats>> {
-    let changed = skin_view
-        .update(snapshot)
-        .context("cannot deform the skin")?;
-    let uploaded = match changed {
-        Some(range) => {
-            Some(uploader.upload(renderer, meshes.skin(), skin_view.positions(), range)?)
-        }
-        None => None,
+    let uploaded = if frame.moved.is_empty() {
+        None
+    } else {
+        Some(uploader.upload(renderer, meshes.skin(), frame.positions, frame.moved)?)
     };
-    place_tools(renderer, meshes, snapshot)?;
+    place_tools(renderer, meshes, &frame.snapshot)?;
     Ok(uploaded)
 }
 

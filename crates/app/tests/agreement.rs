@@ -1,20 +1,21 @@
-//! Visual–haptic agreement on the built-in phantom: the real 1 kHz servo runs the session on
-//! a virtual device pressed into the skin, and the frame path (`view3d::apply_snapshot`)
-//! deforms the drawn skin from the servo's latest snapshot — with the session's own profile,
-//! at the snapshot's contact — while the force felt is that profile's stiffness times the
-//! same dent; under a fingertip the skin follows the tip exactly.
+//! Visual–haptic agreement on the built-in phantom: the trainer's runtime (a `LiveSession`:
+//! the real 1 kHz servo running the session on a virtual device pressed into the skin) gives
+//! a frame whose skin is deformed from the servo's latest snapshot — with the session's own
+//! profile, at the snapshot's contact — and the frame path (`view3d::apply_frame`) uploads
+//! exactly the vertices that moved, while the force felt is that profile's stiffness times
+//! the same dent; under a fingertip the skin follows the tip exactly.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::{Scene, builtin_scene, default_cache_root};
 use clem_app::device::{DeviceChoice, open_device};
 use clem_app::loading::{PreparedScene, prepare};
 use clem_app::panels::StereoSettings;
-use clem_app::view3d::{add_scene, apply_snapshot, frame_desc};
-use clem_haptics::{BUTTON_2, DeviceModel, Servo, ServoConfig, VirtualTarget};
+use clem_app::view3d::{add_scene, apply_frame, frame_desc};
+use clem_haptics::{BUTTON_2, DeviceModel, VirtualTarget};
 use clem_model::{AnyProfile, Profile};
 use clem_render::{Camera, OffscreenRenderer};
 use clem_sim::needle::orientation_for;
-use clem_sim::{Session, SessionConfig, Snapshot, ToolMode, session_field};
+use clem_sim::{LiveOptions, LiveSession, SessionConfig, ToolMode};
 use glam::DVec3;
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
@@ -29,9 +30,9 @@ fn prepared() -> PreparedScene {
 }
 
 /// Presses the virtual device `depth_mm` past the start point along the inward direction
-/// (with `buttons`) through the real servo, waits for the tool to settle in contact, and
-/// returns the latest snapshot.
-fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> Snapshot {
+/// (with `buttons`) through a live session's real servo, waits for the tool to settle in
+/// contact, and returns the live session (still running).
+fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> LiveSession {
     let into = -p.start_normal;
     let outside = p.start_mm - 5.0 * into;
     let mut opened = open_device(
@@ -41,9 +42,13 @@ fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> Snapshot {
         p.start_mm,
     )
     .unwrap();
-    let session = Session::new(&p.scene, p.config.clone()).unwrap();
-    let (field, mut view) = session_field(session, None);
-    let handle = Servo::spawn(opened.device, field, ServoConfig::default()).unwrap();
+    let mut live = LiveSession::start(
+        &p.scene,
+        opened.device,
+        p.config.clone(),
+        LiveOptions::default(),
+    )
+    .unwrap();
     let setter = opened.setter.as_mut().unwrap();
     let target = |d: f64| VirtualTarget {
         position_mm: p.start_mm + d * into,
@@ -55,28 +60,32 @@ fn press(p: &PreparedScene, depth_mm: f64, buttons: u32) -> Snapshot {
     std::thread::sleep(Duration::from_millis(200));
     setter.set(target(depth_mm));
     let start = Instant::now();
-    let mut last = view.latest();
+    let mut last = live.snapshot();
     loop {
         std::thread::sleep(Duration::from_millis(100));
-        let s = view.latest();
+        let s = live.snapshot();
         let settled = s.skin_contact.is_some() && (s.tip_mm - last.tip_mm).length() < 0.01;
         last = s;
         if settled || start.elapsed() > Duration::from_secs(5) {
             break;
         }
     }
-    drop(handle);
     assert!(last.tick > 100, "the servo ran ({} ticks)", last.tick);
-    last
+    live
 }
 
 #[test]
 fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     let mut p = prepared();
-    let rest: Vec<DVec3> = p.skin_view.positions().to_vec();
     // 3 mm of hand travel: with the lightly damped hand's overshoot the tip reaches about
     // 4.5 mm, short of the 5.9 mm where the skin (0.205 N/mm) reaches its 1.2 N puncture.
-    let s = press(&p, 3.0, 0);
+    let mut live = press(&p, 3.0, 0);
+    let rest: Vec<DVec3> = live.skin().positions().to_vec();
+    // The frame path, on a real (software) GPU when there is one.
+    let mut renderer = OffscreenRenderer::new().unwrap();
+    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0).unwrap();
+    let frame = live.frame().unwrap();
+    let s = frame.snapshot;
     assert_eq!(s.mode, ToolMode::Needle);
     assert!(!s.inserted, "3 mm of hand travel only tents the skin");
     let (contact, tip) = s.skin_contact.expect("the needle tents the skin");
@@ -90,20 +99,13 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     );
     assert!(dent.length() > 0.5, "dent {} mm", dent.length());
 
-    // The frame path, on a real (software) GPU when there is one.
-    let mut renderer = OffscreenRenderer::new().unwrap();
-    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0).unwrap();
-    let uploaded = apply_snapshot(
-        &mut renderer,
-        &meshes,
-        &mut p.skin_view,
-        &mut p.uploader,
-        &s,
-    )
-    .unwrap()
-    .expect("the dent changes vertices");
+    let uploaded = apply_frame(&mut renderer, &meshes, &mut p.uploader, &frame)
+        .unwrap()
+        .expect("the dent changes vertices");
     let profile = p.config.skin.needle.profile;
-    let drawn = p.skin_view.positions();
+    let drawn = frame.positions;
+    let reported: std::collections::HashSet<u32> = frame.moved.iter().copied().collect();
+    assert_eq!(reported.len(), frame.moved.len(), "each moved vertex once");
     let mut moved = 0;
     for (i, (r0, r1)) in rest.iter().zip(drawn).enumerate() {
         let r = (*r0 - contact).length();
@@ -116,14 +118,17 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
             (*r1 - expected).length() < 1e-9,
             "vertex {i} at r = {r:.2} mm: drawn {r1} expected {expected}"
         );
-        if (*r1 - *r0).length() > 1e-12 {
+        if *r1 != *r0 {
             moved += 1;
+            assert!(
+                reported.contains(&(i as u32)),
+                "vertex {i} moved unreported"
+            );
         }
     }
     assert!(moved > 10, "{moved} vertices moved");
     // Every moved vertex went to the GPU (with its neighbours), and only a small part of the
     // skin was written.
-    assert_eq!(p.uploader.shown(), drawn, "the GPU holds the drawn skin");
     assert!(
         uploaded.vertices >= moved && uploaded.vertices < drawn.len() / 4,
         "{moved} moved, {uploaded:?}"
@@ -144,8 +149,10 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
 #[test]
 fn under_a_fingertip_the_skin_follows_the_tip_and_the_pixels_change_there() {
     let mut p = prepared();
-    let rest: Vec<DVec3> = p.skin_view.positions().to_vec();
-    let s = press(&p, 3.0, BUTTON_2);
+    let mut live = press(&p, 3.0, BUTTON_2);
+    let rest: Vec<DVec3> = live.skin().positions().to_vec();
+    let frame = live.frame().unwrap();
+    let s = frame.snapshot;
     assert_eq!(s.mode, ToolMode::Palpate);
     let (contact, tip) = s.skin_contact.expect("the finger presses the skin");
     assert!(
@@ -159,20 +166,13 @@ fn under_a_fingertip_the_skin_follows_the_tip_and_the_pixels_change_there() {
     let camera = Camera::look_at(p.start_mm - 120.0 * into, p.start_mm, 30f64.to_radians());
     let desc = frame_desc(240, 180, camera, &StereoSettings::default());
     let before = renderer.render_image(&desc).unwrap();
-    apply_snapshot(
-        &mut renderer,
-        &meshes,
-        &mut p.skin_view,
-        &mut p.uploader,
-        &s,
-    )
-    .unwrap();
+    apply_frame(&mut renderer, &meshes, &mut p.uploader, &frame).unwrap();
     let AnyProfile::Continuum(finger) = p.config.skin.finger.profile else {
         panic!("the shipped finger set is a continuum profile");
     };
     let a = finger.contact_radius_mm();
     let mut under = 0;
-    for (r0, r1) in rest.iter().zip(p.skin_view.positions()) {
+    for (r0, r1) in rest.iter().zip(frame.positions) {
         if (*r0 - contact).length() < a {
             under += 1;
             // Inside the finger's contact disk the skin moves with the tip.

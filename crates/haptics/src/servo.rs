@@ -72,7 +72,8 @@ impl ServoConfig {
         1.0 / self.rate_hz
     }
 
-    fn validate(&self) -> Result<(), ServoError> {
+    /// Refuses a rate, filter or safety setting that cannot run (one line naming it).
+    pub fn validate(&self) -> Result<(), ServoError> {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0 && self.rate_hz <= 100_000.0) {
             return Err(ServoError::InvalidConfig(
                 "rate_hz must be finite, positive and at most 100 kHz",

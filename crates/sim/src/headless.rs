@@ -3,27 +3,20 @@
 //! sessions. A run can write the force trace (`HeadlessOptions::trace`, [`crate::trace`]).
 
 use crate::SimError;
-use crate::headless_run::HeadlessRun;
+use crate::live::{LiveClock, LiveEnd, LiveOptions, LiveSession, LogTarget};
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
 use crate::record::Log;
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
+use crate::trace::{TraceFile, TraceRow};
 use clem_anatomy::Scene;
-use clem_geom::DVec3;
 use clem_haptics::{
-    HapticDevice, SafetyLog, SafetyMode, Servo, ServoConfig, ServoHandle, ServoStats, VirtualClock,
-    VirtualDevice, VirtualDeviceConfig,
+    HapticDevice, SafetyLog, ServoConfig, ServoState, ServoStats, VirtualClock, VirtualDevice,
+    VirtualDeviceConfig,
 };
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
-
-/// Room in the recorder's channel, records (about 65 s of ticks at 1 kHz).
-pub(crate) const RECORD_CHANNEL: usize = 1 << 16;
-
-/// Room for the servo's per-tick states between two frames (about 4 s at 1 kHz; a frame
-/// drains them all).
-const SERVO_RECORDS: usize = 1 << 12;
 
 /// How a headless run is made.
 #[derive(Debug, Clone)]
@@ -115,7 +108,18 @@ pub fn run_headless(
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
     let (device, duration_s) = scripted_device(scene, script, options, VirtualClock::Real)?;
-    run_device(scene, device, config, options, duration_s + 0.5, true)
+    let run = RunLength {
+        until_s: duration_s + 0.5,
+        stop_at_outcome: true,
+    };
+    run_device(
+        scene,
+        Box::new(device),
+        config,
+        options,
+        run,
+        LiveClock::RealTime,
+    )
 }
 
 /// The virtual device of `options` on `clock`, its hand moved along `script`'s plan on
@@ -156,85 +160,167 @@ pub fn run_driven<D: HapticDevice + 'static>(
             options.max_duration_s
         )));
     }
-    run_device(scene, device, config, options, duration_s, false)
+    let run = RunLength {
+        until_s: duration_s,
+        stop_at_outcome: false,
+    };
+    run_device(
+        scene,
+        Box::new(device),
+        config,
+        options,
+        run,
+        LiveClock::RealTime,
+    )
 }
 
-/// The servo on `device` with the session as its field, and this thread as the frame loop
-/// (the skin deformed at `frame_hz`), for at most `until_s` or, with `stop_at_outcome`, until
-/// `linger_s` after the outcome.
-fn run_device<D: HapticDevice + 'static>(
+/// The servo on `device` with the session as its field ([`LiveSession`], on `clock`), and
+/// this thread as the frame loop (the skin deformed at `frame_hz`, of real or simulated time),
+/// for at most `until_s` or, with `stop_at_outcome`, until `linger_s` after the outcome.
+pub(crate) fn run_device(
     scene: &Scene,
-    device: D,
+    device: Box<dyn HapticDevice>,
     config: SessionConfig,
     options: &HeadlessOptions,
-    until_s: f64,
-    stop_at_outcome: bool,
+    run: RunLength,
+    clock: LiveClock,
 ) -> Result<RunResult, SimError> {
-    // The forces are mapped for the device that renders them (its own limits).
-    let capabilities = device.capabilities();
-    let (mut run, field) = HeadlessRun::start(scene, config, capabilities, options)?;
-    let servo_config = ServoConfig {
-        record_capacity: SERVO_RECORDS,
-        record_every_ticks: 1,
-        ..options.servo
+    let log = options.log.as_ref().map(|path| LogTarget {
+        path: path.clone(),
+        scene_label: options.scene_label.clone(),
+    });
+    let live_options = LiveOptions {
+        servo: options.servo,
+        clock,
+        log,
     };
-    let mut handle = Servo::spawn(device, field, servo_config)?;
-    let servo_states = handle.take_records();
-    let frame = Duration::from_secs_f64(1.0 / options.frame_hz.clamp(1.0, 1000.0));
+    // The forces are mapped for the device that renders them (its own limits).
+    let mut live = LiveSession::start(scene, device, config, live_options)?;
+    let mapping = live.mapping().clone();
+    let mut watch = RunWatch::new(options.trace.as_deref())?;
+    let frame_s = 1.0 / options.frame_hz.clamp(1.0, 1000.0);
     let start = Instant::now();
+    let mut next_frame_s = 0.0;
     let mut finished_at = None;
-    while handle.is_running() {
-        for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
-            run.observe(&state);
-        }
-        if run.recording_failed() {
-            wait_for_zero_force(&mut handle, options.servo.safety.ramp_down_s);
+    while live.is_running() {
+        live.advance_to(next_frame_s);
+        live.drain_ticks(|state, row| watch.observe(state, row));
+        if live.recording_failed() {
+            live.wait_for_zero_force();
             break;
         }
-        if run.failed() {
+        if watch.trace_failed.is_some() {
             break;
         }
         let t = Instant::now();
-        let snapshot = run.frame()?;
-        let elapsed = start.elapsed().as_secs_f64();
-        if stop_at_outcome && snapshot.metrics.finished() && finished_at.is_none() {
-            finished_at = Some(elapsed);
+        let snapshot = live.frame()?.snapshot;
+        watch.frame(t.elapsed());
+        let now_s = live
+            .simulated_time_s()
+            .unwrap_or_else(|| start.elapsed().as_secs_f64());
+        if run.stop_at_outcome && snapshot.metrics.finished() && finished_at.is_none() {
+            finished_at = Some(now_s);
         }
-        let done_lingering = finished_at.is_some_and(|f| elapsed > f + options.linger_s);
-        if done_lingering || elapsed > until_s {
+        let done_lingering = finished_at.is_some_and(|f| now_s > f + options.linger_s);
+        if done_lingering || now_s > run.until_s {
             break;
         }
-        std::thread::sleep(frame.saturating_sub(t.elapsed()));
+        next_frame_s += frame_s;
+        if clock == LiveClock::RealTime {
+            std::thread::sleep(Duration::from_secs_f64(frame_s).saturating_sub(t.elapsed()));
+        }
     }
-    let realtime_priority = handle.realtime_priority();
-    let report = handle.stop()?;
-    for state in servo_states.iter().flat_map(|rx| rx.try_iter()) {
-        run.observe(&state);
-    }
-    // Dropping the field drops its record sender, so the recorder finishes.
-    drop(report.field);
-    run.finish(report.stats, realtime_priority)
+    let missing_facts = live.missing_facts();
+    let end = live.finish(|state, row| watch.observe(state, row))?;
+    watch.finish(end, mapping, missing_facts)
 }
 
-/// Waits until the servo commands zero force with its watchdog stopped (the field reports
-/// stale inputs, so the watchdog ramps over `ramp_down_s`), at most the ramp and 50 ms.
-fn wait_for_zero_force(handle: &mut ServoHandle, ramp_down_s: f64) {
-    let ramp_s = if ramp_down_s.is_finite() && ramp_down_s > 0.0 {
-        ramp_down_s.min(1.0)
-    } else {
-        0.05
-    };
-    let deadline = Instant::now() + Duration::from_secs_f64(ramp_s + 0.05);
-    while handle.is_running() && Instant::now() < deadline {
-        let state = handle.state();
-        let stopped = matches!(
-            state.safety.mode,
-            SafetyMode::Stopped | SafetyMode::EmergencyStop
-        );
-        if stopped && state.force_n == DVec3::ZERO {
+/// How long a headless run lasts.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct RunLength {
+    /// At most this long, s.
+    pub until_s: f64,
+    /// Stop `linger_s` after the outcome.
+    pub stop_at_outcome: bool,
+}
+
+/// What a headless run keeps from its ticks and frames: the safety log, the force trace's
+/// file, the frame count and the deformation's times.
+struct RunWatch {
+    safety: SafetyLog,
+    trace: Option<TraceFile>,
+    trace_failed: Option<SimError>,
+    frames: u64,
+    deform_us: Vec<f64>,
+}
+
+impl RunWatch {
+    fn new(trace: Option<&std::path::Path>) -> Result<Self, SimError> {
+        Ok(Self {
+            safety: SafetyLog::new(),
+            trace: trace.map(TraceFile::create).transpose()?,
+            trace_failed: None,
+            frames: 0,
+            deform_us: Vec::new(),
+        })
+    }
+
+    /// One servo tick: the safety log and the trace's row (after a failed trace write nothing
+    /// more is written, and the run stops).
+    fn observe(&mut self, state: &ServoState, row: &TraceRow) {
+        self.safety.observe(state);
+        let Some(file) = &mut self.trace else {
             return;
+        };
+        if let Err(e) = file.write(row) {
+            self.trace = None;
+            self.trace_failed.get_or_insert(e);
         }
-        std::thread::sleep(Duration::from_millis(1));
+    }
+
+    /// One frame whose skin deformation took `took`.
+    fn frame(&mut self, took: Duration) {
+        self.frames += 1;
+        self.deform_us.push(took.as_secs_f64() * 1e6);
+    }
+
+    fn finish(
+        mut self,
+        end: LiveEnd,
+        mapping: HapticMapping,
+        missing_facts: u64,
+    ) -> Result<RunResult, SimError> {
+        if let Some(e) = self.trace_failed {
+            return Err(e);
+        }
+        let trace = match self.trace {
+            Some(file) => {
+                let (path, rows) = file.finish()?;
+                Some(TraceSummary {
+                    path,
+                    rows,
+                    missing_facts,
+                })
+            }
+            None => None,
+        };
+        self.deform_us.sort_by(f64::total_cmp);
+        Ok(RunResult {
+            metrics: end.metrics,
+            servo: end.servo,
+            safety: self.safety,
+            frames: self.frames,
+            deform_p50_us: self
+                .deform_us
+                .get(self.deform_us.len() / 2)
+                .copied()
+                .unwrap_or(0.0),
+            dropped_records: end.dropped_records,
+            log: end.log,
+            trace,
+            realtime_priority: end.realtime_priority,
+            mapping,
+        })
     }
 }
 

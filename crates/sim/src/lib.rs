@@ -13,13 +13,15 @@
 //! - [`Script`]: procedure scripts (TOML), planned into a hand trajectory for a virtual
 //!   device; [`run_headless`] runs one through the real 1 kHz servo thread.
 //! - [`SkinView`]: the Deformer applied to the skin with the contact the servo renders.
+//! - [`LiveSession`]: the one runtime of a running procedure (servo, session, skin view, log)
+//!   that the window, the headless runs, the frame-cost measurement and `clem bench` use.
 //! - [`trace`]: the per-tick force trace (CSV), the tissue's force beside the device's.
 
 mod error;
 pub mod field;
 pub mod headless;
-mod headless_run;
 pub mod layers;
+pub mod live;
 pub mod mapping;
 pub mod metrics;
 pub mod needle;
@@ -37,6 +39,7 @@ pub use field::{SessionField, SessionView, session_field};
 pub use headless::{
     HeadlessOptions, RunResult, TraceSummary, config_text, replay, run_driven, run_headless,
 };
+pub use live::{LiveClock, LiveEnd, LiveFrame, LiveOptions, LiveSession, LogTarget};
 pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};
 pub use record::{Header, Log, Recorder, read_log};

@@ -13,6 +13,7 @@ use clem_anatomy::{Scene, TissueRole, scene::landmark};
 use clem_geom::DVec3;
 use clem_haptics::{AxisConstraintParams, BUTTON_2, Capabilities, SurfaceParams, ToolState};
 use clem_model::{AnyProfile, ContinuumProfile};
+use std::sync::Arc;
 
 /// One tool's skin, from one parameter set: the dent's shape and the force per depth of the
 /// same material.
@@ -205,7 +206,7 @@ pub struct Snapshot {
 /// The session.
 #[derive(Debug)]
 pub struct Session {
-    index: TissueIndex,
+    index: Arc<TissueIndex>,
     config: SessionConfig,
     mapping: HapticMapping,
     palpation_params: PalpationParams,
@@ -231,7 +232,16 @@ impl Session {
     /// finger's knee from the stiff layer under the scene's `clavicle_point` (else under the
     /// `insertion_site`, else [`crate::mapping::DEFAULT_KNEE_DEPTH_MM`]).
     pub fn new(scene: &Scene, config: SessionConfig) -> Result<Self, SimError> {
-        let index = TissueIndex::new(scene)?;
+        Self::with_index(scene, Arc::new(TissueIndex::new(scene)?), config)
+    }
+
+    /// As [`Self::new`], with `scene`'s tissues already indexed (`index`, shared by the
+    /// attempts of a [`crate::LiveSession`]).
+    pub fn with_index(
+        scene: &Scene,
+        index: Arc<TissueIndex>,
+        config: SessionConfig,
+    ) -> Result<Self, SimError> {
         let padding = config.palpation.bone_padding_mm;
         let knee_depth_mm = [landmark::CLAVICLE_POINT, landmark::INSERTION_SITE]
             .into_iter()

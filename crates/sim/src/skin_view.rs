@@ -11,6 +11,8 @@ pub struct SkinView {
     deformer: Deformer<AnyProfile>,
     mechanics: SkinMechanics,
     mode: ToolMode,
+    /// The contact the skin is deformed for (`None`: at rest).
+    contact: Option<(DVec3, DVec3)>,
 }
 
 impl SkinView {
@@ -20,29 +22,37 @@ impl SkinView {
             deformer: Deformer::new(skin.positions(), mechanics.needle.profile)?,
             mechanics,
             mode: ToolMode::Needle,
+            contact: None,
         })
     }
 
-    /// Deforms for the snapshot's contact (or releases); returns the range of vertices that
-    /// changed, for the renderer's upload.
-    pub fn update(
-        &mut self,
-        snapshot: &Snapshot,
-    ) -> Result<Option<std::ops::Range<usize>>, GeomError> {
+    /// Deforms for the snapshot's contact (or releases); returns the vertices whose positions
+    /// changed, each once (none when the contact is the one already drawn).
+    pub fn update(&mut self, snapshot: &Snapshot) -> Result<&[u32], GeomError> {
         if snapshot.dent_mode != self.mode {
             self.mode = snapshot.dent_mode;
             let profile = match self.mode {
                 ToolMode::Needle => self.mechanics.needle.profile,
                 ToolMode::Palpate => self.mechanics.finger.profile,
             };
-            self.deformer.release();
+            // The old dent is released by the next deformation (the contact is forgotten).
             self.deformer.set_profile(profile)?;
+            self.contact = Some((DVec3::NAN, DVec3::NAN));
         }
-        match snapshot.skin_contact {
+        if snapshot.skin_contact == self.contact {
+            return Ok(&[]);
+        }
+        self.contact = snapshot.skin_contact;
+        Ok(match snapshot.skin_contact {
             Some((rest, tip)) => self.deformer.apply(rest, tip),
             None => self.deformer.release(),
-        };
-        Ok(self.deformer.changed_range())
+        })
+    }
+
+    /// Puts the skin back at rest; returns the vertices that moved.
+    pub fn release(&mut self) -> &[u32] {
+        self.contact = None;
+        self.deformer.release()
     }
 
     /// The current skin positions, mm.

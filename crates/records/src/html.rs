@@ -1,7 +1,7 @@
 //! The report as one self-contained HTML page: inline CSS, the plots as inline SVG (no
 //! scripts, no files beside it, nothing fetched).
 
-use crate::report::{BASELINE, CusumSignal, GroupStats, Report};
+use crate::report::{BASELINE, Crossing, CusumSignal, GroupStats, Report};
 
 /// Colour of a procedure's point by outcome.
 fn outcome_colour(outcome: &str) -> &'static str {
@@ -304,16 +304,40 @@ pub fn report_html(r: &Report, source: &str, generated_at: &str) -> String {
         }
     }
     let cusum_vals: Vec<Option<f64>> = r.cusum.iter().map(|v| Some(*v)).collect();
-    let signal = match r.signal {
-        Some(CusumSignal::Unacceptable(i)) => format!(
-            "The curve crossed h1 at procedure {i}: the failure rate is signalled as no better than the unacceptable {}.",
-            pct(c.unacceptable)
-        ),
-        Some(CusumSignal::Acceptable(i)) => format!(
-            "The curve crossed −h0 at procedure {i}: the failure rate is signalled as no worse than the acceptable {} (each further −h0 crossed repeats the signal).",
-            pct(c.acceptable)
-        ),
-        None => "The curve has crossed neither limit yet: no decision.".to_owned(),
+    let mut events: Vec<String> = r
+        .crossings
+        .iter()
+        .map(|x| match *x {
+            Crossing::AboveH1(i) => format!(
+                "rose above h1 at procedure {i} (failure rate signalled as no better than the unacceptable {})",
+                pct(c.unacceptable)
+            ),
+            Crossing::BackBelowH1(i) => format!("fell back below h1 at procedure {i}"),
+            Crossing::BelowMinusH0 { at, k } => format!(
+                "fell below −{k}·h0 at procedure {at} (failure rate signalled as no worse than the acceptable {})",
+                pct(c.acceptable)
+            ),
+        })
+        .collect();
+    let last_value = r.cusum.last().copied().unwrap_or(0.0);
+    let signal = if events.is_empty() {
+        format!(
+            "The curve has crossed neither limit yet: no decision (C = {last_value:.3} after {n} procedures)."
+        )
+    } else {
+        let first = events.remove(0);
+        let rest = if events.is_empty() {
+            String::new()
+        } else {
+            format!("; then it {}", events.join("; "))
+        };
+        format!(
+            "The curve {first}{rest}. C = {last_value:.3} after {n} procedures{}.",
+            match r.signal {
+                Some(CusumSignal::Unacceptable(_)) if last_value < c.h1() => ", below h1",
+                _ => "",
+            }
+        )
     };
     let first = r
         .procedures

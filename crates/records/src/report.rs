@@ -120,6 +120,48 @@ pub enum CusumSignal {
     Acceptable(usize),
 }
 
+/// A crossing of a decision limit by the CUSUM curve, at a procedure (1-based).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Crossing {
+    /// Rose to h1 or above: unacceptable.
+    AboveH1(usize),
+    /// Fell back below h1.
+    BackBelowH1(usize),
+    /// Fell to −k·h0 or below (k = 1, 2, ...): acceptable.
+    BelowMinusH0 {
+        /// The procedure.
+        at: usize,
+        /// Which multiple of h0.
+        k: u32,
+    },
+}
+
+/// Every crossing of h1 (both ways) and of each −k·h0 (downwards) along `cusum`, in order.
+pub fn crossings(cusum: &[f64], h0: f64, h1: f64) -> Vec<Crossing> {
+    let mut out = Vec::new();
+    let mut prev = 0.0f64;
+    for (i, &c) in cusum.iter().enumerate() {
+        let at = i + 1;
+        if prev < h1 && c >= h1 {
+            out.push(Crossing::AboveH1(at));
+        } else if prev >= h1 && c < h1 {
+            out.push(Crossing::BackBelowH1(at));
+        }
+        // −k·h0 for every k with prev > −k·h0 >= c.
+        if h0 > 0.0 && c < prev {
+            let mut k = 1u32;
+            while f64::from(k) * h0 <= -c && k <= 1000 {
+                if -f64::from(k) * h0 < prev {
+                    out.push(Crossing::BelowMinusH0 { at, k });
+                }
+                k += 1;
+            }
+        }
+        prev = c;
+    }
+    out
+}
+
 /// Means over a group of procedures.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct GroupStats {
@@ -190,6 +232,8 @@ pub struct Report {
     pub cusum: Vec<f64>,
     /// The first crossing of a decision limit, if any.
     pub signal: Option<CusumSignal>,
+    /// Every crossing of the decision limits, in order.
+    pub crossings: Vec<Crossing>,
     /// All procedures.
     pub overall: GroupStats,
     /// The first [`BASELINE`].
@@ -230,6 +274,7 @@ impl Report {
             first_five: GroupStats::of(first),
             after_first_five: GroupStats::of(after),
             last_five: GroupStats::of(last),
+            crossings: crossings(&cusum, h0, h1),
             cusum,
             signal,
             cusum_params,
@@ -353,6 +398,22 @@ mod tests {
             }
             .validate()
             .is_err()
+        );
+    }
+
+    #[test]
+    fn crossings_both_ways() {
+        let (h0, h1) = (1.0, 2.0);
+        let got = crossings(&[1.0, 2.5, 1.5, 0.0, -1.0, -2.5, -1.5, -2.0], h0, h1);
+        assert_eq!(
+            got,
+            [
+                Crossing::AboveH1(2),
+                Crossing::BackBelowH1(3),
+                Crossing::BelowMinusH0 { at: 5, k: 1 },
+                Crossing::BelowMinusH0 { at: 6, k: 2 },
+                Crossing::BelowMinusH0 { at: 8, k: 2 },
+            ]
         );
     }
 

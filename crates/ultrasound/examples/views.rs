@@ -39,15 +39,35 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ("long", site, PlaneKind::Long, 0.0, None),
         ("compressed", site, PlaneKind::Short, 8.0, None),
         ("clavicle", clav, PlaneKind::Short, 0.0, None),
-        ("needle", site, PlaneKind::Needle, 0.0, Some(0.0)),
+        (
+            "needle",
+            clem_geom::DVec3::new((site.x + vein.x) / 2.0, site.y, (site.z + vein.z) / 2.0),
+            PlaneKind::Needle,
+            0.0,
+            Some(0.0),
+        ),
+        (
+            "tent",
+            clem_geom::DVec3::new((site.x + vein.x) / 2.0, site.y, (site.z + vein.z) / 2.0),
+            PlaneKind::Needle,
+            0.0,
+            Some(-8.0),
+        ),
     ];
     for (name, at, plane, press, needle_extra) in shots {
         let needle = match needle_extra {
-            Some(_) => {
-                let entry = site + (site - vein).normalize() * 0.0;
-                let d = vein.distance(entry);
-                Some(us.needle(entry, vein, d)?)
+            Some(extra) if extra < 0.0 => {
+                // 2 mm past the vein's wall along the needle: the wall tents.
+                let wall = (0..4000)
+                    .map(|k| k as f64 * 0.05)
+                    .find(|&s| {
+                        us.needle(site, vein, s)
+                            .is_ok_and(|n| us.vein_wall(&n) != clem_ultrasound::VeinWall::Untouched)
+                    })
+                    .ok_or("no vein wall on the needle's path")?;
+                Some(us.needle(site, vein, wall - extra / 4.0)?)
             }
+            Some(extra) => Some(us.needle(site, vein, vein.distance(site) + extra)?),
             None => None,
         };
         let pose = us.place_probe(at, plane, needle.as_ref())?;

@@ -53,7 +53,7 @@ impl Medium {
             // Skin: 1.99 MRayl, 0.35 dB/cm/MHz (Culjat et al. 2010); dermis hyperechoic.
             Medium::Tissue(TissueRole::Skin) => a(1.99, 0.35, 8.0),
             // Fat: 1.38 MRayl, 0.63 dB/cm/MHz (Culjat et al. 2010); hypoechoic.
-            Medium::Tissue(TissueRole::Fat) => a(1.38, 0.63, -7.0),
+            Medium::Tissue(TissueRole::Fat) => a(1.38, 0.63, -13.0),
             // Muscle: 1.70 MRayl, 1.09 dB/cm/MHz (Culjat et al. 2010); the reference.
             Medium::Tissue(TissueRole::Muscle) | Medium::SoftTissue => a(1.70, 1.09, 0.0),
             // Cortical bone: 7.8 MRayl, 20 dB/cm/MHz (Culjat et al. 2010: 7.38-7.8 MRayl,

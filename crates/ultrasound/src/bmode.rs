@@ -30,7 +30,7 @@ use crate::press::{
     LineCompression, ProbeMaterial, VEIN_KP_MMHG, VENOUS_PRESSURE_MMHG, area_ratio,
 };
 use crate::probe::{PlaneKind, ProbePose, skin_point, tube_frame};
-use crate::speckle::speckle;
+use crate::speckle::{septa, speckle};
 use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster, RayHit, TriMesh};
 use clem_sim::NeedleModel;
@@ -61,12 +61,20 @@ pub const NEEDLE_RADIUS_MM: f64 = 0.635;
 /// artifacts in gray-scale ultrasound", J. Clin. Ultrasound 9, 1981).
 pub const ELEVATION_SIGMA_MM: f64 = 0.6;
 
+/// The fat septa's echo over the fat's own, as an amplitude factor less one (chosen: septa
+/// show about as bright as muscle).
+const FAT_SEPTA_GAIN: f64 = 4.0;
+
+/// The lateral point spread's Gaussian σ, mm (chosen: a linear array's lateral resolution
+/// at 7.5 MHz is about 0.6 mm FWHM at the focus, Szabo 2014 ch. 7, against 0.5 mm axially).
+const LATERAL_SIGMA_MM: f64 = 0.15;
+
 /// The ring-down spacing under the needle, mm (chosen: one shaft diameter per round trip).
 const RINGDOWN_MM: f64 = 1.27;
 
 /// Echoes of the ring-down tail and their decay per echo (chosen).
-const RINGDOWN_ECHOES: usize = 6;
-const RINGDOWN_DECAY: f64 = 0.55;
+const RINGDOWN_ECHOES: usize = 4;
+const RINGDOWN_DECAY: f64 = 0.4;
 
 /// The tip's echo over the shaft's (chosen: the bevel scatters back at any angle).
 const TIP_GAIN: f64 = 2.0;
@@ -746,20 +754,45 @@ impl UltrasoundScene {
         let mut labels = vec![NO_TISSUE; w * h];
         // Columns in parallel: each writes its own column into a column-major buffer, then
         // the buffers are transposed.
-        let columns: Vec<(Vec<u8>, Vec<u16>)> = lines
+        let columns: Vec<(Vec<f32>, Vec<u16>)> = lines
             .par_iter()
             .enumerate()
             .map(|(i, line)| match line {
                 Some(line) => column(line, req, x_of(i), h, mm, &pose, needle.as_ref()),
-                None => (vec![0; h], vec![NO_TISSUE; h]),
+                None => (vec![0.0; h], vec![NO_TISSUE; h]),
             })
             .collect();
-        for (i, (p, l)) in columns.into_iter().enumerate() {
-            for j in 0..h {
-                pixels[j * w + i] = p[j];
-                labels[j * w + i] = l[j];
-            }
-        }
+        // The lateral point spread: the beam is wider than the pulse is long, so the speckle
+        // and the echoes are smeared across neighbouring lines.
+        let sigma_px = LATERAL_SIGMA_MM / mm;
+        let radius = (2.0 * sigma_px).ceil() as usize;
+        let kernel: Vec<f32> = (0..=radius)
+            .map(|k| (-0.5 * (k as f64 / sigma_px.max(1e-6)).powi(2)).exp() as f32)
+            .collect();
+        let norm: f32 = kernel[0] + 2.0 * kernel[1..].iter().sum::<f32>();
+        let floor_level = (WHITE_DB - im.dynamic_range_db) as f32;
+        let range = im.dynamic_range_db as f32;
+        pixels
+            .par_chunks_mut(w)
+            .zip(labels.par_chunks_mut(w))
+            .enumerate()
+            .for_each(|(j, (row, row_labels))| {
+                for i in 0..w {
+                    row_labels[i] = columns[i].1[j];
+                    if lines[i].is_none() {
+                        continue;
+                    }
+                    let mut acc = kernel[0] * columns[i].0[j];
+                    for (k, &g) in kernel.iter().enumerate().skip(1) {
+                        let left = i.checked_sub(k).map_or(0.0, |l| columns[l].0[j]);
+                        let right = columns.get(i + k).map_or(0.0, |c| c.0[j]);
+                        acc += g * (left + right);
+                    }
+                    let level = 10.0 * (acc / norm).max(1e-30).log10();
+                    let v = (level - floor_level) / range;
+                    row[i] = (255.0 * v.clamp(0.0, 1.0)).round() as u8;
+                }
+            });
         let structures = self.structures(&labels, w, mm);
         let (needle_tip_px, needle_tip_elevation_mm) = match needle {
             Some(n) => {
@@ -864,7 +897,8 @@ fn tent(
     }
 }
 
-/// One image column: grey levels and labels, top to bottom.
+/// One image column: intensities after time-gain compensation and gain, and labels, top to
+/// bottom.
 fn column(
     line: &Line,
     req: &FrameRequest,
@@ -873,11 +907,11 @@ fn column(
     mm: f64,
     pose: &ProbePose,
     needle: Option<&NeedleState>,
-) -> (Vec<u8>, Vec<u16>) {
+) -> (Vec<f32>, Vec<u16>) {
     let im = &req.imaging;
     let f = im.frequency_mhz;
     let depth_px = ((im.depth_mm / mm).floor() as usize).min(h);
-    let mut grey = vec![0u8; h];
+    let mut out = vec![0.0f32; h];
     let mut label = vec![NO_TISSUE; h];
     // Amplitude (linear) per pixel, before TGC.
     let mut intensity = vec![0.0f64; depth_px];
@@ -920,8 +954,13 @@ fn column(
         att_db[j] = att;
         let material = pose.point(x_mm, t, 0.0);
         let a = s.medium.acoustic();
+        let texture = if s.medium == Medium::Tissue(TissueRole::Fat) {
+            1.0 + FAT_SEPTA_GAIN * septa(material)
+        } else {
+            1.0
+        };
         let diffuse = if a.echo_db > -60.0 {
-            db(a.echo_db) * speckle(material) * db(-2.0 * att)
+            db(a.echo_db) * texture * speckle(material) * db(-2.0 * att)
         } else {
             0.0
         };
@@ -959,11 +998,9 @@ fn column(
     let tgc = 2.0 * im.tgc_db_cm_mhz * f / 10.0;
     for j in 0..depth_px {
         let zeta = (j as f64 + 0.5) * mm;
-        let level = 10.0 * intensity[j].max(1e-30).log10() + tgc * zeta + im.gain_db;
-        let v = (level - (WHITE_DB - im.dynamic_range_db)) / im.dynamic_range_db;
-        grey[j] = (255.0 * v.clamp(0.0, 1.0)).round() as u8;
+        out[j] = (intensity[j] * 10f64.powf((tgc * zeta + im.gain_db) / 10.0)) as f32;
     }
-    (grey, label)
+    (out, label)
 }
 
 /// The attenuation at image depth `z` from the per-pixel table.

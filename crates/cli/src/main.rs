@@ -31,6 +31,7 @@ mod render_cmd;
 mod sanity;
 mod sim_cmd;
 mod trace_plot;
+mod ultrasound_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -92,6 +93,10 @@ enum Command {
     /// Render a scene offscreen to PNG (skin opacity, stereo, a contact pressing the skin).
     #[command(after_help = help::RENDER)]
     Render(render_cmd::RenderArgs),
+    /// A simulated B-mode ultrasound frame from a probe on the skin (pressed, with a needle)
+    /// as PNG: short or long axis of the vein, or the needle's plane.
+    #[command(after_help = ultrasound_cmd::HELP)]
+    Ultrasound(ultrasound_cmd::UltrasoundArgs),
 }
 
 fn main() -> ExitCode {
@@ -111,6 +116,7 @@ fn main() -> ExitCode {
         Some(Command::Patient(a)) => patient_cmd::run(&a),
         Some(Command::Sim(a)) => sim_cmd::run(&a),
         Some(Command::Render(a)) => render_cmd::run(&a),
+        Some(Command::Ultrasound(a)) => ultrasound_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -27,6 +27,7 @@ mod phantom_cmd;
 mod plot;
 mod profile_cmd;
 mod progress;
+mod records_cmd;
 mod render_cmd;
 mod sanity;
 mod sim_cmd;
@@ -97,6 +98,10 @@ enum Command {
     /// as PNG: short or long axis of the vein, or the needle's plane.
     #[command(after_help = ultrasound_cmd::HELP)]
     Ultrasound(ultrasound_cmd::UltrasoundArgs),
+    /// Training records: list procedures, a trainee's report (learning curves, CUSUM),
+    /// replay one, export as CSV.
+    #[command(after_help = records_cmd::HELP)]
+    Records(records_cmd::RecordsArgs),
 }
 
 fn main() -> ExitCode {
@@ -117,6 +122,7 @@ fn main() -> ExitCode {
         Some(Command::Sim(a)) => sim_cmd::run(&a),
         Some(Command::Render(a)) => render_cmd::run(&a),
         Some(Command::Ultrasound(a)) => ultrasound_cmd::run(&a),
+        Some(Command::Records(a)) => records_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

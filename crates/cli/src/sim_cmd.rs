@@ -98,6 +98,14 @@ pub struct SimArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Record the --headless run's procedure for this trainee in the records database
+    /// (`clem records`).
+    #[arg(long, requires = "headless", value_name = "NAME")]
+    pub trainee: Option<String>,
+    /// The records database for --trainee: a SQLite file or a postgres:// URL (else CLEM_DB,
+    /// else $XDG_DATA_HOME/clem/records.sqlite).
+    #[arg(long, requires = "trainee", value_name = "FILE|URL")]
+    pub db: Option<String>,
 }
 
 /// `--device-model` by name.
@@ -143,6 +151,8 @@ impl SimArgs {
             finger_set: clem_app::material::FINGER_SET.to_owned(),
             device_model: DeviceModel::Touch,
             json: false,
+            trainee: None,
+            db: None,
         }
     }
 }
@@ -325,7 +335,11 @@ fn headless_options(args: &SimArgs, label: String, max_duration_s: f64) -> Resul
     }
     Ok(HeadlessOptions {
         device: VirtualDeviceConfig::for_model(args.device_model),
-        log: args.out.as_ref().map(|o| o.join("session.jsonl")),
+        log: args
+            .out
+            .as_ref()
+            .map(|o| o.join("session.jsonl"))
+            .or(crate::records_cmd::prepare_recording(args, &label)?),
         trace: args.trace.clone(),
         scene_label: label,
         max_duration_s,
@@ -360,6 +374,12 @@ fn report(
         std::fs::write(&path, format!("{json:#}\n"))
             .with_context(|| format!("cannot write {}", path.display()))?;
     }
+    // --trainee: the procedure into the records database; a failure is reported after the
+    // result is shown.
+    let recorded = crate::records_cmd::record_run(args, result.log.as_deref(), &json);
+    if let Ok(Some(record)) = &recorded {
+        json["record"] = record.clone();
+    }
     if args.json {
         outln!("{json}")?;
     } else {
@@ -373,8 +393,17 @@ fn report(
             m.finger.stiffness_n_per_mm,
             result.mapping.describe()
         )?;
+        if let Some(r) = json.get("record") {
+            let text = |k: &str| r[k].as_str().unwrap_or_default().to_owned();
+            outln!(
+                "recorded: procedure {} of {} in {}",
+                r["id"],
+                text("trainee"),
+                text("db")
+            )?;
+        }
     }
-    Ok(())
+    recorded.map(|_| ())
 }
 
 /// Which parameter sets the run used: `file` (or null), and per tool the set's name, whether

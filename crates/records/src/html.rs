@@ -64,8 +64,8 @@ pub fn svg_chart(
     refs: &[RefLine],
     join: bool,
 ) -> String {
-    let (w, h) = (680.0, 260.0);
-    let (left, right, top, bottom) = (62.0, 150.0, 30.0, 42.0);
+    let (w, h) = (740.0, 260.0);
+    let (left, right, top, bottom) = (62.0, 205.0, 30.0, 42.0);
     let (pw, ph) = (w - left - right, h - top - bottom);
     let n = values.len().max(1);
     let mut lo = 0.0f64;
@@ -83,6 +83,7 @@ pub fn svg_chart(
     let sy = |y: f64| top + (y1 - y) / (y1 - y0).max(1e-9) * ph;
     let mut s = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" role=\"img\" aria-label=\"{t}\">\n\
+         <style>.t {{ font: bold 14px sans-serif; }} .a {{ font: 11px sans-serif; }}</style>\n\
          <text x=\"{left}\" y=\"18\" class=\"t\">{t}</text>\n\
          <rect x=\"{left}\" y=\"{top}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"#999\"/>\n",
         t = escape(title)
@@ -272,7 +273,7 @@ pub fn report_html(r: &Report, source: &str, generated_at: &str) -> String {
             (0, _) | (_, None) => Vec::new(),
             (_, Some(v)) => vec![RefLine {
                 y: v,
-                label: format!("first {BASELINE}: {}{unit}", fmt_tick(v)),
+                label: format!("first {BASELINE} (mean): {}{unit}", fmt_tick(v)),
                 colour: "#2980b9",
             }],
         }

@@ -73,8 +73,8 @@ const LATERAL_SIGMA_MM: f64 = 0.15;
 const RINGDOWN_MM: f64 = 1.27;
 
 /// Echoes of the ring-down tail and their decay per echo (chosen).
-const RINGDOWN_ECHOES: usize = 4;
-const RINGDOWN_DECAY: f64 = 0.4;
+const RINGDOWN_ECHOES: usize = 3;
+const RINGDOWN_DECAY: f64 = 0.35;
 
 /// The tip's echo over the shaft's (chosen: the bevel scatters back at any angle).
 const TIP_GAIN: f64 = 2.0;
@@ -82,6 +82,9 @@ const TIP_GAIN: f64 = 2.0;
 /// The displayed level that saturates white, dB over the muscle's diffuse echo (chosen so that
 /// muscle speckle shows mid-grey at 0 dB gain).
 const WHITE_DB: f64 = 34.0;
+
+/// The deepest press a frame accepts, mm.
+pub const MAX_PRESS_MM: f64 = 20.0;
 
 /// Label of a pixel in no scene tissue (gel, air, generic soft tissue).
 pub const NO_TISSUE: u16 = u16::MAX;
@@ -303,6 +306,26 @@ pub struct UltrasoundScene {
     needle_model: NeedleModel,
     /// The probe material without its face width (set per frame).
     material: ProbeMaterial,
+    /// The last pose's static crossings.
+    statics: std::sync::Mutex<Option<StaticLines>>,
+}
+
+/// What the static crossings of a frame's lines depend on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StaticKey {
+    pose: ProbePose,
+    width_px: u32,
+    mm_per_px: f64,
+    width_mm: f64,
+    depth_mm: f64,
+}
+
+/// The static crossings of every line of the last pose: a held probe (pressing, a needle
+/// moving) casts only against the vessels.
+#[derive(Debug)]
+struct StaticLines {
+    key: StaticKey,
+    lines: std::sync::Arc<Vec<Vec<Crossing>>>,
 }
 
 /// An affine map of a collapsed vessel's cross-section back to its rest shape.
@@ -388,6 +411,7 @@ impl UltrasoundScene {
             layers: TissueIndex::new(scene)?,
             needle_model: NeedleModel::default(),
             material: ProbeMaterial::shipped(Imaging::default().width_mm)?,
+            statics: std::sync::Mutex::new(None),
         })
     }
 
@@ -584,11 +608,44 @@ impl UltrasoundScene {
     }
 
     /// The geometry of one scan line at lateral `x_mm`.
+    /// The crossings of one line with the tissues that do not change with the press (all
+    /// but the vessels), as rest depths from the face. They depend on the pose and the line
+    /// only, so a held probe reuses them ([`StaticLines`]).
+    fn static_crossings(
+        &self,
+        pose: &ProbePose,
+        depth_mm: f64,
+        x_mm: f64,
+        scratch: &mut Vec<RayHit>,
+    ) -> Vec<Crossing> {
+        let dir = pose.axial;
+        let start = pose.point(x_mm, -START_BACK_MM, 0.0);
+        let reach = START_BACK_MM + MAX_PRESS_MM + depth_mm + 1.0;
+        let mut crossings: Vec<Crossing> = Vec::with_capacity(32);
+        for (i, t) in self.tissues.iter().enumerate() {
+            if matches!(t.role, TissueRole::Vein | TissueRole::Artery) {
+                continue;
+            }
+            t.caster.crossings(start, dir, reach, scratch);
+            for h in scratch.iter() {
+                crossings.push(Crossing {
+                    t: h.t_mm - START_BACK_MM,
+                    tissue: i,
+                    cos: t.mesh.triangle_normal(h.triangle).dot(dir).abs(),
+                });
+            }
+        }
+        crossings
+    }
+
+    /// The geometry of one scan line at lateral `x_mm`, from its static crossings and the
+    /// vessels' (cast along the line mapped by each vessel's collapse).
     fn line(
         &self,
         req: &FrameRequest,
         material: &ProbeMaterial,
         collapses: &[Collapse],
+        statics: &[Crossing],
         x_mm: f64,
         scratch: &mut Vec<RayHit>,
     ) -> Line {
@@ -596,8 +653,12 @@ impl UltrasoundScene {
         let dir = pose.axial;
         let start = pose.point(x_mm, -START_BACK_MM, 0.0);
         let reach = START_BACK_MM + req.press_mm + req.imaging.depth_mm + 1.0;
-        let mut crossings: Vec<Crossing> = Vec::with_capacity(32);
+        let mut crossings: Vec<Crossing> = Vec::with_capacity(statics.len() + 8);
+        crossings.extend_from_slice(statics);
         for (i, t) in self.tissues.iter().enumerate() {
+            if !matches!(t.role, TissueRole::Vein | TissueRole::Artery) {
+                continue;
+            }
             if let Some(c) = collapses.iter().find(|c| c.tissue == i) {
                 let o = c.rest_point(start);
                 let d = c.linear(dir);
@@ -719,9 +780,9 @@ impl UltrasoundScene {
     pub fn render(&self, req: &FrameRequest) -> Result<Frame, UltrasoundError> {
         let im = &req.imaging;
         im.validate()?;
-        if !(req.press_mm.is_finite() && (0.0..=20.0).contains(&req.press_mm)) {
+        if !(req.press_mm.is_finite() && (0.0..=MAX_PRESS_MM).contains(&req.press_mm)) {
             return Err(UltrasoundError::Parameter(format!(
-                "press {} mm: must be 0 to 20 mm",
+                "press {} mm: must be 0 to {MAX_PRESS_MM} mm",
                 req.press_mm
             )));
         }
@@ -734,10 +795,46 @@ impl UltrasoundScene {
         let x_of = |i: usize| (i as f64 + 0.5 - w as f64 / 2.0) * mm;
         let in_aperture = |i: usize| x_of(i).abs() <= 0.5 * im.width_mm;
         let (collapses, vessels) = self.collapses(req, &material);
+        let key = StaticKey {
+            pose: req.pose,
+            width_px: im.width_px,
+            mm_per_px: mm,
+            width_mm: im.width_mm,
+            depth_mm: im.depth_mm,
+        };
+        let cached = self
+            .statics
+            .lock()
+            .ok()
+            .and_then(|c| c.as_ref().filter(|c| c.key == key).map(|c| c.lines.clone()));
+        let statics: std::sync::Arc<Vec<Vec<Crossing>>> = match cached {
+            Some(lines) => lines,
+            None => {
+                let lines: Vec<Vec<Crossing>> = (0..w)
+                    .into_par_iter()
+                    .map_init(Vec::new, |scratch, i| {
+                        if in_aperture(i) {
+                            self.static_crossings(&req.pose, im.depth_mm, x_of(i), scratch)
+                        } else {
+                            Vec::new()
+                        }
+                    })
+                    .collect();
+                let lines = std::sync::Arc::new(lines);
+                if let Ok(mut c) = self.statics.lock() {
+                    *c = Some(StaticLines {
+                        key,
+                        lines: lines.clone(),
+                    });
+                }
+                lines
+            }
+        };
         let mut lines: Vec<Option<Line>> = (0..w)
             .into_par_iter()
             .map_init(Vec::new, |scratch, i| {
-                in_aperture(i).then(|| self.line(req, &material, &collapses, x_of(i), scratch))
+                in_aperture(i)
+                    .then(|| self.line(req, &material, &collapses, &statics[i], x_of(i), scratch))
             })
             .collect();
         // The needle tents the vein's upper wall towards its tip (see `tent`).
@@ -772,20 +869,26 @@ impl UltrasoundScene {
         let norm: f32 = kernel[0] + 2.0 * kernel[1..].iter().sum::<f32>();
         let floor_level = (WHITE_DB - im.dynamic_range_db) as f32;
         let range = im.dynamic_range_db as f32;
+        let mut rows = vec![0.0f32; w * h];
+        for (i, (col, col_labels)) in columns.iter().enumerate() {
+            for j in 0..h {
+                rows[j * w + i] = col[j];
+                labels[j * w + i] = col_labels[j];
+            }
+        }
+        let lit: Vec<bool> = lines.iter().map(Option::is_some).collect();
         pixels
             .par_chunks_mut(w)
-            .zip(labels.par_chunks_mut(w))
-            .enumerate()
-            .for_each(|(j, (row, row_labels))| {
+            .zip(rows.par_chunks(w))
+            .for_each(|(row, src)| {
                 for i in 0..w {
-                    row_labels[i] = columns[i].1[j];
-                    if lines[i].is_none() {
+                    if !lit[i] {
                         continue;
                     }
-                    let mut acc = kernel[0] * columns[i].0[j];
+                    let mut acc = kernel[0] * src[i];
                     for (k, &g) in kernel.iter().enumerate().skip(1) {
-                        let left = i.checked_sub(k).map_or(0.0, |l| columns[l].0[j]);
-                        let right = columns.get(i + k).map_or(0.0, |c| c.0[j]);
+                        let left = i.checked_sub(k).map_or(0.0, |l| src[l]);
+                        let right = src.get(i + k).copied().unwrap_or(0.0);
                         acc += g * (left + right);
                     }
                     let level = 10.0 * (acc / norm).max(1e-30).log10();
@@ -998,7 +1101,7 @@ fn column(
     let tgc = 2.0 * im.tgc_db_cm_mhz * f / 10.0;
     for j in 0..depth_px {
         let zeta = (j as f64 + 0.5) * mm;
-        out[j] = (intensity[j] * 10f64.powf((tgc * zeta + im.gain_db) / 10.0)) as f32;
+        out[j] = (intensity[j] * db(2.0 * (tgc * zeta + im.gain_db))) as f32;
     }
     (out, label)
 }
@@ -1011,7 +1114,7 @@ fn att_at(att_db: &[f64], z: f64, mm: f64) -> f64 {
 
 /// Amplitude of a level in dB.
 fn db(level_db: f64) -> f64 {
-    10f64.powf(level_db / 20.0)
+    (level_db * (std::f64::consts::LN_10 / 20.0)).exp()
 }
 
 /// The needle's shaft, ring-down and tip on one column.

@@ -33,10 +33,12 @@ fn normal(h: u64) -> f64 {
 
 /// The complex scatterer amplitude of a lattice node: (real, imaginary), each standard normal.
 fn node(ix: i64, iy: i64, iz: i64) -> (f64, f64) {
-    (
-        normal(hash(ix, iy, iz, 0x5EED_0001)),
-        normal(hash(ix, iy, iz, 0x5EED_0002)),
-    )
+    let h = hash(ix, iy, iz, 0x5EED_0001);
+    // A second round of SplitMix64's finaliser gives the imaginary part's 64 bits.
+    let mut g = h.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    g = (g ^ (g >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    g = (g ^ (g >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (normal(h), normal(g ^ (g >> 31)))
 }
 
 /// The speckle amplitude at the material point `p` (mm): Rayleigh-distributed with a mean

@@ -1,0 +1,17 @@
+//! Frame times on the built-in phantom (release): `cargo run -p clem-ultrasound --release --example timing`.
+
+use clem_anatomy::{builtin_scene, default_cache_root, scene::landmark};
+use clem_ultrasound::{UltrasoundScene, bench_frames};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let (scene, _) = builtin_scene(default_cache_root().as_deref())?;
+    let us = UltrasoundScene::new(&scene)?;
+    let site = scene
+        .landmark(landmark::INSERTION_SITE)
+        .ok_or("no insertion site")?;
+    for size in [256, 512] {
+        let ms = bench_frames(&us, site, size, 30)?;
+        println!("{size}x{size}: median {ms:.2} ms");
+    }
+    Ok(())
+}

@@ -89,7 +89,7 @@ fn the_tissue_table_is_the_needle_model() {
 }
 
 #[test]
-fn every_tick_field_of_a_real_log_is_documented() {
+fn every_header_and_tick_field_of_a_real_log_is_documented() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("run");
     let script = repo().join("examples/artery.toml");
@@ -109,7 +109,15 @@ fn every_tick_field_of_a_real_log_is_documented() {
     for line in log.lines() {
         let v: serde_json::Value = serde_json::from_str(line).unwrap();
         let kind = v["kind"].as_str().unwrap().to_owned();
-        if kind == "tick" && !kinds.contains("tick") {
+        if kind == "header" {
+            assert!(
+                v["config"].is_object(),
+                "the header's config is an object: {v}"
+            );
+            let hash = v["config_hash"].as_str().unwrap();
+            assert!(hash.len() == 64 && hash.chars().all(|c| c.is_ascii_hexdigit()));
+        }
+        if (kind == "tick" || kind == "header") && !kinds.contains(&kind) {
             for key in v.as_object().unwrap().keys().filter(|k| *k != "kind") {
                 assert!(
                     text.contains(&format!("| `{key}` |")),

@@ -50,7 +50,7 @@ impl ToolState {
 }
 
 /// What a device can do. Units: N, N/mm, mm.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct Capabilities {
     /// Human-readable device name (model or driver).
     pub name: String,
@@ -61,8 +61,10 @@ pub struct Capabilities {
     /// The largest rendering stiffness the device stays stable with, N/mm.
     pub max_stiffness_n_per_mm: f64,
     /// Lower corner of the usable workspace box, mm, device frame.
+    #[serde(serialize_with = "crate::device::vec3")]
     pub workspace_min_mm: DVec3,
     /// Upper corner of the usable workspace box, mm, device frame.
+    #[serde(serialize_with = "crate::device::vec3")]
     pub workspace_max_mm: DVec3,
 }
 
@@ -337,4 +339,9 @@ mod tests {
         assert!(c.contains(DVec3::ZERO));
         assert!(!c.contains(DVec3::new(0.0, 0.0, 100.0)));
     }
+}
+
+/// A vector as `[x, y, z]` (for serde, without glam's serde feature).
+pub(crate) fn vec3<S: serde::Serializer>(v: &DVec3, s: S) -> Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&v.to_array(), s)
 }

@@ -52,7 +52,7 @@ impl ContactPlane {
 }
 
 /// Contact parameters of a surface. Units: N/mm, N·s/m.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct SurfaceParams {
     /// Spring stiffness between proxy and tip, N/mm (for skin: the continuum model's force per
     /// indentation, or configured).
@@ -269,7 +269,7 @@ impl NeedleAxis {
 }
 
 /// Parameters of the lateral hold on an inserted needle. Units: N/mm, N·s/m.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct AxisConstraintParams {
     /// Lateral spring pulling the tip back to the axis, N/mm.
     pub lateral_stiffness_n_per_mm: f64,

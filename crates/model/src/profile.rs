@@ -99,7 +99,7 @@ fn positive(name: &'static str, value: f64) -> Result<f64, ProfileError> {
 /// something with r in millimetres, and fitted values may take any sign. Constructed only through
 /// [`ClemProfile::new`], which refuses sets whose weight is not finite or exceeds
 /// [`MAX_WEIGHT`] anywhere on `[0, R]`, so [`Profile::weight`] never overflows.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct ClemProfile {
     alpha: f64,
     c1: f64,
@@ -242,11 +242,12 @@ impl LemMaterial {
 /// The exact continuum limit of the LEM without incompressibility: a membrane on an elastic
 /// foundation, `k ∇²u = (E/L0) u`, pressed by a disk of radius a. Its axisymmetric solution is
 /// `w(r) = K0(max(r, a)/λ) / K0(a/λ)` with `λ = sqrt(k L0 / E)`, cut off at R.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct ContinuumProfile {
     lambda_mm: f64,
     contact_radius_mm: f64,
     radius_mm: f64,
+    #[serde(skip)]
     k0_at_contact: f64,
 }
 
@@ -346,7 +347,8 @@ fn k1(x: f64) -> f64 {
 }
 
 /// Either profile, for code that switches model at run time (the CLI, the trainer's panel).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum AnyProfile {
     /// The paper's C-LEM exponential.
     Clem(ClemProfile),

@@ -6,7 +6,7 @@ use crate::SimError;
 use crate::live::{LiveClock, LiveEnd, LiveOptions, LiveSession, LogTarget};
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
-use crate::record::Log;
+use crate::record::{Log, config_hash};
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
 use crate::trace::{TraceFile, TraceRow};
@@ -88,11 +88,6 @@ pub struct TraceSummary {
     pub rows: u64,
     /// Ticks whose session facts did not reach the trace (their row repeats the tick before's).
     pub missing_facts: u64,
-}
-
-/// The configuration text a log's header carries (a replay must use the same).
-pub fn config_text(config: &SessionConfig) -> String {
-    format!("{config:?}")
 }
 
 /// Runs `script` on `scene` in real time.
@@ -328,9 +323,11 @@ impl RunWatch {
 /// with `config`, which must be the one recorded. Returns the metrics, which equal the
 /// recorded run's exactly when no record was dropped.
 pub fn replay(scene: &Scene, log: &Log, config: SessionConfig) -> Result<Metrics, SimError> {
-    if log.header.config != config_text(&config) {
+    if log.header.config_hash != config_hash(&config)? {
         return Err(SimError::Config(
-            "the log was recorded with a different session configuration".to_owned(),
+            "the log was recorded with a different session configuration (its header's \
+             config_hash differs)"
+                .to_owned(),
         ));
     }
     let mut session = Session::new(scene, config)?;

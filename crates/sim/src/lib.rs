@@ -37,12 +37,12 @@ pub mod trace;
 pub use error::SimError;
 pub use field::{SessionField, SessionView, session_field};
 pub use headless::{
-    HeadlessOptions, RunResult, TraceSummary, config_text, replay, run_driven, run_headless,
+    HeadlessOptions, RunResult, TraceSummary, replay, run_driven, run_headless,
 };
 pub use live::{LiveClock, LiveEnd, LiveFrame, LiveOptions, LiveSession, LogTarget};
 pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};
-pub use record::{Header, Log, Recorder, read_log};
+pub use record::{Header, Log, Recorder, config_hash, config_json, read_log};
 pub use script::{Script, Trajectory};
 pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMaterial, ToolMode};
 pub use simulated::run_simulated;

@@ -16,7 +16,7 @@ use crate::field::{SessionField, SessionView, session_field};
 use crate::layers::TissueIndex;
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
-use crate::record::{Header, LOG_VERSION, Record, Recorder};
+use crate::record::{Header, Record, Recorder};
 use crate::session::{Session, SessionConfig, SkinMechanics, Snapshot};
 use crate::skin_view::SkinView;
 use crate::trace::{TraceRow, Tracer, trace_channel};
@@ -550,11 +550,7 @@ impl LiveSession {
 impl Recording {
     /// The log at `target` with its header for `config`, its thread started.
     fn start(target: &LogTarget, config: &SessionConfig) -> Result<Self, SimError> {
-        let header = Header {
-            version: LOG_VERSION,
-            scene: target.scene_label.clone(),
-            config: crate::headless::config_text(config),
-        };
+        let header = Header::new(target.scene_label.clone(), config)?;
         let (records, records_rx) = crossbeam_channel::bounded::<Record>(RECORD_CHANNEL);
         let (summary, summary_rx) = crossbeam_channel::bounded(1);
         let recorder = Recorder::start(&target.path, &header, records_rx, summary_rx)?;

@@ -11,7 +11,7 @@ const NEAR_MM: f64 = 25.0;
 const BONE_SEARCH_MM: f64 = 40.0;
 
 /// Palpation parameters. Units: N/mm, N·s/m.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct PalpationParams {
     /// The skin under a fingertip: spring, damping and friction of the proxy.
     pub skin: SurfaceParams,

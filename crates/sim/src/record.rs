@@ -1,7 +1,8 @@
 //! Recording a session as JSON Lines, and reading it back for replay.
 //!
 //! One JSON object per line:
-//! - `{"kind":"header","version":1,"scene":"…","config":"…"}` first;
+//! - `{"kind":"header","version":2,"clem":"0.1.0","scene":"…","config":{…},"config_hash":"…"}`
+//!   first;
 //! - `{"kind":"tick","n":…,"dt":…,"p":[x,y,z],"q":[x,y,z,w],"v":[x,y,z],"b":…,"f":[x,y,z]}`
 //!   for every servo tick (1 kHz): the tool state the session was given and the force it
 //!   returned. f64 values are written in the shortest form that reads back to the same bits,
@@ -20,6 +21,7 @@
 
 use crate::SimError;
 use crate::needle::NeedleEvent;
+use crate::session::SessionConfig;
 use clem_geom::DVec3;
 use clem_haptics::ToolState;
 use crossbeam_channel::{Receiver, RecvTimeoutError};
@@ -32,7 +34,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 /// The log format's version.
-pub const LOG_VERSION: u32 = 1;
+pub const LOG_VERSION: u32 = 2;
 
 /// The longest a record waits in the recorder's buffer before it is written to the file, when
 /// records keep coming (the buffer is written whenever the channel is momentarily empty, about
@@ -44,10 +46,46 @@ pub const FLUSH_EVERY: Duration = Duration::from_millis(20);
 pub struct Header {
     /// [`LOG_VERSION`].
     pub version: u32,
+    /// The clem that wrote it (its package version).
+    pub clem: String,
     /// `"builtin"` or the scene folder's path.
     pub scene: String,
-    /// A description of the session configuration (checked on replay).
-    pub config: String,
+    /// The session configuration, serialised ([`SessionConfig`]'s fields, JSON object).
+    pub config: serde_json::Value,
+    /// [`config_hash`] of `config`: a replay needs a configuration with the same hash.
+    pub config_hash: String,
+}
+
+impl Header {
+    /// The header of a log of a session on `scene` with `config`.
+    pub fn new(scene: impl Into<String>, config: &SessionConfig) -> Result<Self, SimError> {
+        let config = config_json(config)?;
+        Ok(Self {
+            version: LOG_VERSION,
+            clem: env!("CARGO_PKG_VERSION").to_owned(),
+            scene: scene.into(),
+            config_hash: hash_of(&config),
+            config,
+        })
+    }
+}
+
+/// `config` serialised as a JSON object (the source texts of the parameter sets left out: the
+/// numbers decide the session).
+pub fn config_json(config: &SessionConfig) -> Result<serde_json::Value, SimError> {
+    serde_json::to_value(config)
+        .map_err(|e| SimError::Config(format!("cannot serialise the session configuration: {e}")))
+}
+
+/// The SHA-256 of `config`'s compact JSON text, in hex: what a replay compares.
+pub fn config_hash(config: &SessionConfig) -> Result<String, SimError> {
+    Ok(hash_of(&config_json(config)?))
+}
+
+fn hash_of(config: &serde_json::Value) -> String {
+    use sha2::Digest;
+    let digest = sha2::Sha256::digest(config.to_string().as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 /// One servo tick as the session saw it (`Copy`: sent from the servo thread without
@@ -303,8 +341,10 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
     let mut log = Log {
         header: Header {
             version: 0,
+            clem: String::new(),
             scene: String::new(),
-            config: String::new(),
+            config: serde_json::Value::Null,
+            config_hash: String::new(),
         },
         ticks: Vec::with_capacity(lines.len()),
         events: Vec::new(),
@@ -374,11 +414,7 @@ mod tests {
     use super::*;
 
     fn header() -> Header {
-        Header {
-            version: LOG_VERSION,
-            scene: "builtin".to_owned(),
-            config: "test".to_owned(),
-        }
+        Header::new("builtin", &SessionConfig::shipped().unwrap()).unwrap()
     }
 
     #[test]

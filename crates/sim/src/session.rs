@@ -17,11 +17,14 @@ use std::sync::Arc;
 
 /// One tool's skin, from one parameter set: the dent's shape and the force per depth of the
 /// same material.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct ToolMaterial {
     /// The set's name (`needle`, `finger`, or the user's).
     pub set: String,
-    /// Where it came from: the file (or "shipped") and the set's source text.
+    /// Where it came from: the file (or "shipped") and the set's source text (not part of
+    /// the serialised configuration a log's header keeps: a replay of the same numbers read
+    /// from a copied file matches).
+    #[serde(skip)]
     pub source: String,
     /// The dent's shape (either model).
     pub profile: AnyProfile,
@@ -61,7 +64,7 @@ impl ToolMaterial {
 }
 
 /// The skin's mechanics for the tools: the needle's and the fingertip's parameter sets.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SkinMechanics {
     /// Under a needle tip (also the dent drawn while the needle tents the skin).
     pub needle: ToolMaterial,
@@ -108,7 +111,7 @@ impl SkinMechanics {
 }
 
 /// Everything a session is configured with.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct SessionConfig {
     /// The skin.
     pub skin: SkinMechanics,
@@ -122,6 +125,17 @@ pub struct SessionConfig {
     pub palpation: PalpationParams,
     /// The device the forces are rendered on: its limits decide the [`HapticMapping`].
     pub device: Capabilities,
+}
+
+impl Default for SessionConfig {
+    /// The shipped numbers: [`Self::shipped`].
+    fn default() -> Self {
+        match Self::shipped() {
+            Ok(config) => config,
+            // The shipped constants are valid: `the_shipped_configuration_is_the_default` tests it.
+            Err(e) => unreachable!("the shipped session configuration is invalid: {e}"),
+        }
+    }
 }
 
 impl SessionConfig {
@@ -452,4 +466,17 @@ fn set_angles(m: &mut Metrics, entry: DVec3, axis: DVec3, normal: DVec3, notch: 
     m.angle_to_notch_deg = notch
         .and_then(|n| (n - entry).try_normalize())
         .map(|d| axis.angle_between(d).to_degrees());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_configuration_is_the_default() {
+        assert_eq!(
+            Some(SessionConfig::default()),
+            SessionConfig::shipped().ok()
+        );
+    }
 }

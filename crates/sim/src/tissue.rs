@@ -24,7 +24,7 @@
 use clem_anatomy::TissueRole;
 
 /// How one tissue resists the needle. Units: N, N/mm.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
 pub struct NeedleTissue {
     /// The axial force at which the needle breaks through this tissue's boundary, N
     /// (0: no membrane; infinite: never, as bone).
@@ -40,7 +40,7 @@ pub struct NeedleTissue {
 /// The needle's tissue table: one [`NeedleTissue`] per role, and how friction and cutting are
 /// rendered along the axis (see [`crate::needle`]: an elastoplastic contact, stuck until the
 /// static limit, sliding at the kinetic one).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct NeedleModel {
     /// Per role, in the order of [`TissueRole::ALL`].
     pub tissues: [NeedleTissue; 7],

@@ -5,9 +5,9 @@
 
 use clem_anatomy::{Scene, builtin_scene};
 use clem_haptics::{SafetyMode, Servo, ServoConfig, VirtualDevice, VirtualDeviceConfig};
-use clem_sim::record::{Header, LOG_VERSION, Record};
+use clem_sim::record::{Header, Record};
 use clem_sim::{
-    HeadlessOptions, Recorder, Script, Session, SessionConfig, config_text, read_log, run_headless,
+    HeadlessOptions, Recorder, Script, Session, SessionConfig, read_log, run_headless,
     session_field,
 };
 use std::io::BufRead;
@@ -164,11 +164,7 @@ fn a_failed_log_ramps_the_commanded_force_to_zero() {
     fifo(&path);
     let reader = close_when_pressing(path.clone(), 0.3);
     let config = SessionConfig::shipped().unwrap();
-    let header = Header {
-        version: LOG_VERSION,
-        scene: "builtin".to_owned(),
-        config: config_text(&config),
-    };
+    let header = Header::new("builtin", &config).unwrap();
     let trajectory = insertion(10.0, 60.0).plan(scene()).unwrap();
     let (records_tx, records_rx) = crossbeam_channel::bounded::<Record>(1 << 16);
     let (_summary_tx, summary_rx) = crossbeam_channel::bounded(1);

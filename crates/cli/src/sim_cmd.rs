@@ -380,6 +380,18 @@ fn report(
     if let Ok(Some(record)) = &recorded {
         json["record"] = record.clone();
     }
+    // Without --out the log was a temporary file: it lives on in the database only.
+    let stored_only;
+    let result = if args.trainee.is_some() && args.out.is_none() {
+        json["log"] = serde_json::Value::Null;
+        stored_only = RunResult {
+            log: None,
+            ..result.clone()
+        };
+        &stored_only
+    } else {
+        result
+    };
     if args.json {
         outln!("{json}")?;
     } else {
@@ -396,7 +408,7 @@ fn report(
         if let Some(r) = json.get("record") {
             let text = |k: &str| r[k].as_str().unwrap_or_default().to_owned();
             outln!(
-                "recorded: procedure {} of {} in {}",
+                "recorded: procedure {} of {} in {} (with its session log)",
                 r["id"],
                 text("trainee"),
                 text("db")

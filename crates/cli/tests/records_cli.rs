@@ -673,3 +673,52 @@ fn docs_report() {
         std::fs::write(docs.join(name), format!("<svg {plot}\n")).unwrap();
     }
 }
+
+#[test]
+fn a_server_gone_by_the_end_is_one_line_after_the_result() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(db) = fresh(Backend::Postgres, dir.path(), "gone") else {
+        return;
+    };
+    let child = command(
+        &[
+            "sim",
+            "--headless",
+            "--script",
+            &example("infraclavicular.toml"),
+            "--trainee",
+            "ned",
+            "--db",
+            &db,
+            "--json",
+        ],
+        None,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .unwrap();
+    // The run checked the database before it started; it goes away while the run goes on
+    // (a real-time run of about 9 s).
+    std::thread::sleep(Duration::from_millis(2500));
+    let base = std::env::var("CLEM_TEST_PG").unwrap();
+    let mut admin = postgres::Client::connect(&base, postgres::NoTls).unwrap();
+    admin
+        .batch_execute("DROP DATABASE clem_cli_gone WITH (FORCE)")
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{stdout}");
+    // The result is shown, then why it was not recorded.
+    let result: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    assert_eq!(result["outcome"], "success");
+    assert!(result.get("record").is_none());
+    let lines: Vec<&str> = stderr
+        .lines()
+        .filter(|l| l.starts_with("clem: error"))
+        .collect();
+    assert_eq!(lines.len(), 1, "{stderr}");
+    assert!(lines[0].contains("clem_cli_gone"), "{}", lines[0]);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+}

@@ -68,6 +68,17 @@ impl TissueIndex {
         self.skin_mesh.triangle_normal(t)
     }
 
+    /// The distance from `point` to the nearest surface of a tissue of `role`, mm, if one lies
+    /// within `max_mm`.
+    pub fn nearest_distance_mm(&self, role: TissueRole, point: DVec3, max_mm: f64) -> Option<f64> {
+        self.tissues
+            .iter()
+            .filter(|t| t.role == role)
+            .filter_map(|t| t.caster.nearest_point(point, max_mm))
+            .map(|p| p.distance_mm)
+            .reduce(f64::min)
+    }
+
     /// The distance from `point` along `direction` to the nearest bone, mm, if any bone is hit
     /// within `max_mm`.
     pub fn bone_distance_mm(&self, point: DVec3, direction: DVec3, max_mm: f64) -> Option<f64> {

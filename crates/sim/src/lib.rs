@@ -36,9 +36,7 @@ pub mod trace;
 
 pub use error::SimError;
 pub use field::{SessionField, SessionView, session_field};
-pub use headless::{
-    HeadlessOptions, RunResult, TraceSummary, replay, run_driven, run_headless,
-};
+pub use headless::{HeadlessOptions, RunResult, TraceSummary, replay, run_driven, run_headless};
 pub use live::{LiveClock, LiveEnd, LiveFrame, LiveOptions, LiveSession, LogTarget};
 pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};

@@ -54,6 +54,11 @@ impl Outcome {
     }
 }
 
+/// How far from the artery or the pleura a needle tip's approach is measured, mm (chosen:
+/// beyond it an approach is no near miss; the generated patients' vein-to-pleura distance is
+/// 6 ± 2 mm, docs/patients).
+pub const NEAR_MISS_RANGE_MM: f64 = 30.0;
+
 /// The session's numbers. `Copy`, so the servo thread can publish it every tick.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Metrics {
@@ -84,6 +89,11 @@ pub struct Metrics {
     pub aborted: bool,
     /// Session time, s.
     pub time_s: f64,
+    /// The closest the inserted needle's tip came to the artery's wall, mm (0 once punctured;
+    /// `None`: never within [`NEAR_MISS_RANGE_MM`]): a near miss.
+    pub closest_artery_mm: Option<f64>,
+    /// The closest the inserted needle's tip came to the pleura, mm, as `closest_artery_mm`.
+    pub closest_pleura_mm: Option<f64>,
 }
 
 impl Metrics {
@@ -166,6 +176,8 @@ impl Metrics {
             "bone_contacts": self.bone_contacts,
             "time_s": self.time_s,
             "score": self.score(),
+            "closest_artery_mm": self.closest_artery_mm,
+            "closest_pleura_mm": self.closest_pleura_mm,
         })
     }
 }

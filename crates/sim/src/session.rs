@@ -5,7 +5,7 @@
 use crate::SimError;
 use crate::layers::TissueIndex;
 use crate::mapping::HapticMapping;
-use crate::metrics::{Metrics, Outcome};
+use crate::metrics::{Metrics, NEAR_MISS_RANGE_MM, Outcome};
 use crate::needle::{Needle, NeedleEvent, NeedlePhase, needle_direction};
 use crate::palpation::{Palpation, PalpationParams, bone_layer_depth_mm};
 use crate::tissue::NeedleModel;
@@ -395,6 +395,16 @@ impl Session {
                     .map(|a| (a.entry_mm, a.direction));
                 if s.inserted {
                     s.metrics.max_depth_mm = s.metrics.max_depth_mm.max(out.depth_mm);
+                    let m = &mut s.metrics;
+                    for (role, closest) in [
+                        (TissueRole::Artery, &mut m.closest_artery_mm),
+                        (TissueRole::Lung, &mut m.closest_pleura_mm),
+                    ] {
+                        let within = closest.unwrap_or(NEAR_MISS_RANGE_MM);
+                        if let Some(d) = self.index.nearest_distance_mm(role, tip, within) {
+                            *closest = Some(d.min(within));
+                        }
+                    }
                 }
                 event = out.event;
                 if let Some(e) = event {
@@ -443,11 +453,13 @@ fn record_event(m: &mut Metrics, e: &NeedleEvent, t: f64, notch: Option<DVec3>) 
             }
             TissueRole::Artery => {
                 m.arterial_puncture = true;
+                m.closest_artery_mm = Some(0.0);
                 m.first_complication
                     .get_or_insert(Outcome::ArterialPuncture);
             }
             TissueRole::Lung => {
                 m.pneumothorax = true;
+                m.closest_pleura_mm = Some(0.0);
                 m.first_complication.get_or_insert(Outcome::Pneumothorax);
             }
             _ => {}

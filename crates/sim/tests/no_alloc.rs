@@ -91,9 +91,21 @@ fn the_session_field_ticks_through_insertion_and_palpation_without_allocating() 
         .count();
     let s = view.latest();
     println!(
-        "{ticks} ticks: {events} events, outcome {}, finger mode at the end: {:?}",
+        "{ticks} ticks: {events} events, outcome {}, finger mode at the end: {:?}; closest \
+         approach to the artery {:?} mm, to the pleura {:?} mm",
         s.metrics.outcome().name(),
-        s.mode
+        s.mode,
+        s.metrics.closest_artery_mm,
+        s.metrics.closest_pleura_mm
+    );
+    // The near misses are measured on the way (the vein path passes the artery at some mm).
+    let artery = s
+        .metrics
+        .closest_artery_mm
+        .expect("the artery is within range");
+    assert!(
+        artery > 0.5 && artery < 30.0,
+        "closest approach to the artery {artery} mm"
     );
     assert!(
         events >= 3,

@@ -150,6 +150,12 @@ fn aiming_at_the_artery_or_the_pleura_is_a_complication() {
         assert_eq!(m.outcome(), outcome, "{target}: {:?}", events(&trace));
         assert_eq!(m.score(), 0.0);
         assert_eq!(m.complications(), vec![outcome.name()]);
+        // The structure reached is the closest approach, at 0 mm.
+        let closest = match outcome {
+            Outcome::ArterialPuncture => m.closest_artery_mm,
+            _ => m.closest_pleura_mm,
+        };
+        assert_eq!(closest, Some(0.0), "{target}");
     }
 }
 

@@ -48,7 +48,7 @@ fn short_axis_press_and_needle() {
     assert_eq!(vein["role"], "vein");
     let area = vein["area_mm2"].as_f64().unwrap();
     assert!(area > 60.0 && area < 150.0, "{area}");
-    // The vein's centre is dark; the tissue 8 mm to either side of it is not.
+    // The vein's centre is dark; the tissue 8 mm beside it is not.
     let c = vein["centre_px"].as_array().unwrap();
     let (cx, cy) = (c[0].as_f64().unwrap() as u32, c[1].as_f64().unwrap() as u32);
     let mean = |x0: u32, y0: u32| {
@@ -62,7 +62,8 @@ fn short_axis_press_and_needle() {
     };
     let lumen = mean(cx, cy);
     let off = (8.0 / mm) as u32;
-    let beside = mean(cx - off, cy);
+    // Beside it towards the image's middle (the vein may be near either edge).
+    let beside = mean(if cx < 128 { cx + off } else { cx - off }, cy);
     assert!(lumen < 0.5 * beside, "lumen {lumen}, beside {beside}");
 
     // The probe pressed 8 mm: the vein's section shrinks below 70 %.

@@ -300,6 +300,11 @@ impl HapticDevice for Box<dyn HapticDevice> {
     }
 }
 
+/// A vector as `[x, y, z]` (for serde, without glam's serde feature).
+pub(crate) fn vec3<S: serde::Serializer>(v: &DVec3, s: S) -> Result<S::Ok, S::Error> {
+    serde::Serialize::serialize(&v.to_array(), s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -339,9 +344,4 @@ mod tests {
         assert!(c.contains(DVec3::ZERO));
         assert!(!c.contains(DVec3::new(0.0, 0.0, 100.0)));
     }
-}
-
-/// A vector as `[x, y, z]` (for serde, without glam's serde feature).
-pub(crate) fn vec3<S: serde::Serializer>(v: &DVec3, s: S) -> Result<S::Ok, S::Error> {
-    serde::Serialize::serialize(&v.to_array(), s)
 }

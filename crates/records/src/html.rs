@@ -474,6 +474,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn names_are_escaped() {
+        use crate::procedure::{Procedure, StoredProcedure};
+        let p = StoredProcedure {
+            id: 1,
+            procedure: Procedure {
+                trainee: "<b>Ann</b> & co".to_owned(),
+                outcome: "success".to_owned(),
+                score: 90.0,
+                ..Procedure::default()
+            },
+            log_bytes: None,
+            log_path: None,
+        };
+        let r = Report::new("<b>Ann</b> & co", vec![p], crate::CusumParams::default());
+        let page = r.map(|r| report_html(&r, "x<y", "now")).unwrap_or_default();
+        assert!(page.contains("Training record: &lt;b&gt;Ann&lt;/b&gt; &amp; co"));
+        assert!(!page.contains("<b>Ann"));
+        assert!(page.contains("<code>x&lt;y</code>"));
+    }
+
+    #[test]
     fn ticks_cover_the_range() {
         let t = ticks(-2.7, 3.1);
         assert!(t.first().is_some_and(|v| *v <= -2.7));

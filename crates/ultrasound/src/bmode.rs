@@ -460,9 +460,10 @@ impl UltrasoundScene {
     }
 
     /// The probe on the skin at the point nearest `point`, along the skin's normal, imaging
-    /// `plane`: `short` across the vein (image left is the patient's right, lateral towards
-    /// +x), `long` along it, `needle` the plane holding the needle's axis (the needle advances
-    /// left to right; the probe slides onto that plane).
+    /// `plane`: `short` across the vein, `long` along it (image left is the patient's right
+    /// in a plane nearer transverse, cephalad in one nearer sagittal), `needle` the plane
+    /// holding the needle's axis (the needle advances left to right; the probe slides across
+    /// onto that plane).
     pub fn place_probe(
         &self,
         point: DVec3,
@@ -471,7 +472,17 @@ impl UltrasoundScene {
     ) -> Result<ProbePose, UltrasoundError> {
         let (origin, normal) = self.on_skin(point, "the probe point")?;
         let axial = -normal;
-        let towards_left = |v: DVec3| if v.x < 0.0 { -v } else { v };
+        // Screen conventions: in a plane closer to transverse, image left is the patient's
+        // right (lateral towards +x, patient left, in LPS); closer to sagittal, image left is
+        // cephalad (lateral towards -z, inferior).
+        let towards_left = |v: DVec3| {
+            let flip = if v.x.abs() >= v.z.abs() {
+                v.x < 0.0
+            } else {
+                v.z > 0.0
+            };
+            if flip { -v } else { v }
+        };
         match plane {
             PlaneKind::Short | PlaneKind::Long => {
                 let (_, _, axis) =

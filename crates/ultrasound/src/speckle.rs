@@ -65,6 +65,32 @@ pub fn speckle(p: DVec3) -> f64 {
     (re * re + im * im).sqrt() / norm.sqrt().max(1e-12)
 }
 
+/// Lattice of the fat's connective-tissue septa, mm (chosen: subcutaneous fat lobules are a
+/// few millimetres across).
+pub const SEPTA_LATTICE_MM: f64 = 4.0;
+
+/// The septa of subcutaneous fat at the material point `p`: 1 on a thin sheet (a level set
+/// of a smooth random field, so the sheets are curved and connected, as the echogenic
+/// fibrous septa between fat lobules look on ultrasound), falling to 0 within a fraction of a
+/// millimetre.
+pub fn septa(p: DVec3) -> f64 {
+    let q = p / SEPTA_LATTICE_MM;
+    let f = q.floor();
+    // Smoothstep weights: the field and its level set are smooth across cells.
+    let s = |t: f64| t * t * (3.0 - 2.0 * t);
+    let (fx, fy, fz) = (s(q.x - f.x), s(q.y - f.y), s(q.z - f.z));
+    let (ix, iy, iz) = (f.x as i64, f.y as i64, f.z as i64);
+    let mut v = 0.0;
+    for c in 0..8 {
+        let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
+        let w = (if dx == 1 { fx } else { 1.0 - fx })
+            * (if dy == 1 { fy } else { 1.0 - fy })
+            * (if dz == 1 { fz } else { 1.0 - fz });
+        v += w * normal(hash(ix + dx, iy + dy, iz + dz, 0x5EED_0003));
+    }
+    (-(v / 0.06).powi(2)).exp()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -102,30 +128,4 @@ mod tests {
         let d = speckle(p + DVec3::X * 0.0025) - speckle(p);
         assert!(d.abs() < 0.1, "{d}");
     }
-}
-
-/// Lattice of the fat's connective-tissue septa, mm (chosen: subcutaneous fat lobules are a
-/// few millimetres across).
-pub const SEPTA_LATTICE_MM: f64 = 4.0;
-
-/// The septa of subcutaneous fat at the material point `p`: 1 on a thin sheet (a level set
-/// of a smooth random field, so the sheets are curved and connected, as the echogenic
-/// fibrous septa between fat lobules look on ultrasound), falling to 0 within a fraction of a
-/// millimetre.
-pub fn septa(p: DVec3) -> f64 {
-    let q = p / SEPTA_LATTICE_MM;
-    let f = q.floor();
-    // Smoothstep weights: the field and its level set are smooth across cells.
-    let s = |t: f64| t * t * (3.0 - 2.0 * t);
-    let (fx, fy, fz) = (s(q.x - f.x), s(q.y - f.y), s(q.z - f.z));
-    let (ix, iy, iz) = (f.x as i64, f.y as i64, f.z as i64);
-    let mut v = 0.0;
-    for c in 0..8 {
-        let (dx, dy, dz) = (c & 1, (c >> 1) & 1, (c >> 2) & 1);
-        let w = (if dx == 1 { fx } else { 1.0 - fx })
-            * (if dy == 1 { fy } else { 1.0 - fy })
-            * (if dz == 1 { fz } else { 1.0 - fz });
-        v += w * normal(hash(ix + dx, iy + dy, iz + dz, 0x5EED_0003));
-    }
-    (-(v / 0.06).powi(2)).exp()
 }

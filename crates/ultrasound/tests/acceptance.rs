@@ -1,6 +1,8 @@
 //! Issue 13's "what must be shown", as pixel tests on the built-in scene (and a block of
 //! tissue for the speckle's motion, where the true displacement is known).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use clem_anatomy::{Scene, Tissue, TissueRole, builtin_scene, default_cache_root, scene::landmark};
 use clem_geom::{DVec3, TriMesh};
 use clem_ultrasound::{

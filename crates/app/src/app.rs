@@ -7,15 +7,18 @@ use crate::input::{
 use crate::loading::{Loader, PreparedScene, SceneSource};
 use crate::material::{FINGER_SET, MaterialChoice, NEEDLE_SET, choose_materials};
 use crate::panels::{self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle};
+use crate::recording::{RecordsOptions, WindowRecords};
 use crate::status::{DeviceMonitor, DeviceStatus};
+use crate::ultrasound_view::UltrasoundView;
 use crate::view3d::{
     SceneMeshes, ViewTexture, add_scene, apply_frame, apply_materials, frame_desc, home_camera,
     pick_ray,
 };
 use anyhow::{Context, Result, anyhow, bail};
 use clem_haptics::{DeviceModel, HapticDevice};
+use clem_records::Location;
 use clem_render::{Camera, FrameDesc, Renderer, StereoMode};
-use clem_sim::{LiveOptions, LiveSession, SessionConfig, Snapshot};
+use clem_sim::{LiveOptions, LiveSession, Metrics, SessionConfig, Snapshot};
 use eframe::egui;
 use eframe::egui_wgpu;
 use std::ffi::OsStr;
@@ -50,6 +53,8 @@ pub struct TrainerOptions {
     /// the log of a long run; `None`: only when the device's status changes. [`run_trainer`]
     /// takes it from the environment variable [`STATUS_EVERY_ENV`] when it is not set here.
     pub status_every: Option<Duration>,
+    /// The training records: the trainee, the database, what a row says of the run.
+    pub records: RecordsOptions,
 }
 
 /// The environment variable that asks for a status line every this many seconds.
@@ -79,6 +84,7 @@ impl Default for TrainerOptions {
             skin_opacity: 1.0,
             window_size: [1280.0, 800.0],
             status_every: None,
+            records: RecordsOptions::default(),
         }
     }
 }
@@ -142,6 +148,8 @@ pub fn run_trainer(mut options: TrainerOptions) -> Result<()> {
         options.status_every =
             status_every_from_env(std::env::var_os(STATUS_EVERY_ENV).as_deref())?;
     }
+    // A --db or CLEM_DB that is no location is one line before the window opens.
+    Location::resolve(options.records.db.as_deref())?;
     let device = PendingDevice::open(&options.device, options.device_model)?;
     if options.materials.is_none() {
         options.materials = Some(choose_materials(None, NEEDLE_SET, FINGER_SET)?);
@@ -237,6 +245,15 @@ impl TrainerApp {
 }
 
 impl eframe::App for TrainerApp {
+    /// The window closes: the procedure in progress ends and is recorded (waited for).
+    fn on_exit(&mut self) {
+        if let Stage::Ready(trainer) =
+            std::mem::replace(&mut self.stage, Stage::Failed(String::new()))
+        {
+            trainer.close();
+        }
+    }
+
     fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
         if let Stage::Loading(loader) = &mut self.stage {
             match loader.poll() {
@@ -271,7 +288,9 @@ impl eframe::App for TrainerApp {
                         .device
                         .take()
                         .context("the haptic device was already given to a scene")
-                        .and_then(|d| Trainer::new(prepared, &self.options, d, &self.render_state));
+                        .and_then(|d| {
+                            Trainer::new(prepared, &self.options, d, &self.render_state, ui.ctx())
+                        });
                     self.stage = match trainer {
                         Ok(t) => Stage::Ready(Box::new(t)),
                         Err(e) => Stage::Failed(format!("{e:#}")),
@@ -322,6 +341,13 @@ struct Trainer {
     started: Instant,
     status_every: Option<Duration>,
     last_status_line: Instant,
+    /// The training records of the procedures done here.
+    records: WindowRecords,
+    /// The last procedure's metrics when it ended at its outcome (its banner stays up until
+    /// the next touch of the skin).
+    last_outcome: Option<Metrics>,
+    /// The ultrasound probe and its view.
+    ultrasound: UltrasoundView,
 }
 
 impl Trainer {
@@ -330,7 +356,10 @@ impl Trainer {
         options: &TrainerOptions,
         device: PendingDevice,
         rs: &egui_wgpu::RenderState,
+        ctx: &egui::Context,
     ) -> Result<Self> {
+        let repaint = ctx.clone();
+        let ultrasound = UltrasoundView::start(&prepared.scene, move || repaint.request_repaint())?;
         let mut renderer = Renderer::new(
             &rs.device,
             &rs.queue,
@@ -339,6 +368,19 @@ impl Trainer {
         let opacity = options.skin_opacity.clamp(0.0, 1.0);
         let meshes = add_scene(&mut renderer, &prepared.scene, prepared.skin_index, opacity)?;
         let stylus = Stylus::new(prepared.start_mm, -prepared.start_normal);
+        let mut history = crate::history::HistoryState::default();
+        let params = options
+            .materials
+            .as_ref()
+            .map(|m| crate::material::params_json(options.records.params_file.as_deref(), m))
+            .unwrap_or_default();
+        let mut records = WindowRecords::start(
+            &options.records,
+            params,
+            &scene_label(options),
+            options.device_model.name(),
+            &mut history,
+        );
         let OpenedDevice {
             device,
             setter,
@@ -348,7 +390,10 @@ impl Trainer {
             &prepared.scene,
             device,
             prepared.config.clone(),
-            LiveOptions::default(),
+            LiveOptions {
+                log: Some(records.next_log()),
+                ..LiveOptions::default()
+            },
         )
         .context("cannot start a session on this scene")?;
         let mapping = live.mapping().describe();
@@ -370,6 +415,7 @@ impl Trainer {
         panel.applied = panel.model.clone();
         panel.skin_opacity = opacity;
         panel.stereo.mode = options.stereo;
+        panel.history = history;
         Ok(Self {
             prepared,
             renderer,
@@ -396,7 +442,36 @@ impl Trainer {
             started: Instant::now(),
             status_every: options.status_every,
             last_status_line: Instant::now(),
+            records,
+            last_outcome: None,
+            ultrasound,
         })
+    }
+
+    /// The window closes: the session ends (its log closed) and its procedure is recorded.
+    fn close(self) {
+        let Self {
+            live,
+            records,
+            mut panel,
+            ..
+        } = self;
+        match live.finish(|_, _| {}) {
+            Ok(end) => records.close(&end.metrics, &mut panel.history),
+            Err(e) => eprintln!("clem trainer: the session did not end cleanly: {e}"),
+        }
+    }
+
+    /// Ends the current procedure and starts the next (`start` restarts the live session, with
+    /// the next log named): the ended one is recorded, or its log removed.
+    fn next_procedure(&mut self, start: impl FnOnce(&mut Self) -> Result<()>) -> Result<()> {
+        let metrics = self.live.snapshot().metrics;
+        let log = self.records.next_log();
+        self.live.log_next_attempt(log);
+        start(self)?;
+        self.last_outcome = metrics.finished().then_some(metrics);
+        self.records.ended(&metrics, &mut self.panel.history);
+        Ok(())
     }
 
     /// Stops the servo and starts it again with a new session. The virtual handle starts
@@ -404,6 +479,10 @@ impl Trainer {
     /// take the stylus out of the skin first: a new session starts where it is), or opened
     /// again when its servo ended in an error.
     fn restart(&mut self) -> Result<()> {
+        self.next_procedure(Self::restart_session)
+    }
+
+    fn restart_session(&mut self) -> Result<()> {
         self.stylus.withdraw_now();
         let device = self.fresh_virtual_device()?;
         if let Err(e) = self.live.restart(&self.prepared.scene, device) {
@@ -454,14 +533,16 @@ impl Trainer {
             .model
             .to_mechanics()
             .map_err(|e| anyhow!("{e}"))?;
-        self.stylus.withdraw_now();
-        let device = self.fresh_virtual_device()?;
-        self.live
-            .apply(&self.prepared.scene, mechanics, device)
-            .context("cannot apply the parameter sets")?;
-        self.panel.applied = self.panel.model.clone();
-        self.after_restart();
-        Ok(())
+        self.next_procedure(|t| {
+            t.stylus.withdraw_now();
+            let device = t.fresh_virtual_device()?;
+            t.live
+                .apply(&t.prepared.scene, mechanics, device)
+                .context("cannot apply the parameter sets")?;
+            t.panel.applied = t.panel.model.clone();
+            t.after_restart();
+            Ok(())
+        })
     }
 
     fn handle(&mut self, action: PanelAction) {
@@ -474,6 +555,14 @@ impl Trainer {
             }
             PanelAction::EmergencyStop(engage) => {
                 self.live.set_emergency_stop(engage);
+                Ok(())
+            }
+            PanelAction::TraineeChanged => {
+                self.records.trainee_changed(&mut self.panel.history);
+                Ok(())
+            }
+            PanelAction::Replay(id) => {
+                self.records.ask_log(id);
                 Ok(())
             }
         };
@@ -504,6 +593,14 @@ impl Trainer {
             }
             if i.key_pressed(egui::Key::N) {
                 actions.push(PanelAction::NewAttempt);
+            }
+            if i.key_pressed(egui::Key::U) {
+                self.ultrasound.toggle();
+            }
+            if i.key_pressed(egui::Key::L)
+                && let Some(probe) = &mut self.ultrasound.probe
+            {
+                probe.next_plane();
             }
             let presses = |k| i.num_presses(k) as f64;
             let press = presses(egui::Key::ArrowDown) - presses(egui::Key::ArrowUp);
@@ -580,6 +677,22 @@ impl Trainer {
         };
         self.panel.readout = self.readout(&snapshot);
         let mut actions = Vec::new();
+        for (id, _log) in self.records.poll(&mut self.panel.history) {
+            self.panel.history.message = Some((
+                format!(
+                    "procedure {id}: replay in the window is not built yet (clem records replay {id} --json recomputes it)"
+                ),
+                true,
+            ));
+        }
+        let out_of_skin = !snapshot.inserted && snapshot.skin_contact.is_none();
+        if snapshot.metrics.finished() && out_of_skin {
+            // The procedure ended at its outcome and the needle is out: record it, start anew.
+            actions.push(PanelAction::NewAttempt);
+        }
+        if !out_of_skin {
+            self.last_outcome = None;
+        }
         self.keyboard(ui, &mut actions);
         egui::Panel::right("clem_side_panel")
             .default_size(360.0)
@@ -589,6 +702,12 @@ impl Trainer {
                     ui.colored_label(egui::Color32::from_rgb(230, 80, 60), e);
                 }
             });
+        self.ultrasound.update(ui.ctx(), &snapshot);
+        if self.ultrasound.active || self.ultrasound.probe.is_some() {
+            egui::Panel::right("clem_ultrasound")
+                .default_size(300.0)
+                .show(ui, |ui| self.ultrasound.show(ui));
+        }
         egui::CentralPanel::no_frame().show(ui, |ui| {
             if let Err(e) = self.view_3d(ui, rs, &snapshot, &mut actions) {
                 self.error = Some(format!("{e:#}"));
@@ -670,10 +789,15 @@ impl Trainer {
             let mm = desc.target_mm_per_px();
             camera.pan(-f64::from(d.x) * mm, f64::from(d.y) * mm);
         }
+        let probe_held = self.ultrasound.active;
         if response.hovered() {
-            let (notches, shift) = ui.input(|i| (wheel_notches(i), i.modifiers.shift));
+            let (notches, shift, ctrl) =
+                ui.input(|i| (wheel_notches(i), i.modifiers.shift, i.modifiers.command));
             if notches != 0.0 {
-                if shift {
+                if probe_held && !ctrl {
+                    // With the probe the wheel tilts it (Ctrl+wheel still zooms).
+                    self.ultrasound.mouse(None, false, false, 0.0, notches);
+                } else if shift {
                     self.stylus.press_by(-notches * STEP_MM);
                 } else {
                     camera.zoom((-notches * 50.0 * ZOOM_PER_POINT).exp());
@@ -681,24 +805,34 @@ impl Trainer {
             }
         }
         let desc = frame_desc(width, height, *camera, &self.panel.stereo);
-        // The stylus.
+        // The stylus, or the probe.
         let primary_down = response.is_pointer_button_down_on()
             && ui.input(|i| i.pointer.button_down(egui::PointerButton::Primary));
-        self.stylus.set_dragging(primary_down);
-        if primary_down {
-            let dy = ui.input(
-                |i| match (i.pointer.press_origin(), i.pointer.latest_pos()) {
-                    (Some(a), Some(b)) => f64::from(b.y - a.y),
-                    _ => 0.0,
-                },
-            );
-            self.stylus.drag_to(dy);
-        }
-        if let Some(pos) = response.hover_pos() {
+        let dy = ui.input(
+            |i| match (i.pointer.press_origin(), i.pointer.latest_pos()) {
+                (Some(a), Some(b)) => f64::from(b.y - a.y),
+                _ => 0.0,
+            },
+        );
+        let hit = response.hover_pos().and_then(|pos| {
             let px = (pos - rect.min) * ppp;
             let (origin, dir) = pick_ray(&desc, f64::from(px.x), f64::from(px.y));
-            if let Some(hit) = self.prepared.caster.cast(origin, dir, 1e5) {
-                self.stylus.hover(hit.point, dir);
+            self.prepared
+                .caster
+                .cast(origin, dir, 1e5)
+                .map(|hit| (hit.point, dir))
+        });
+        if probe_held {
+            let shift = ui.input(|i| i.modifiers.shift);
+            self.ultrasound
+                .mouse(hit.map(|h| h.0), primary_down, shift, dy, 0.0);
+        } else {
+            self.stylus.set_dragging(primary_down);
+            if primary_down {
+                self.stylus.drag_to(dy);
+            }
+            if let Some((point, dir)) = hit {
+                self.stylus.hover(point, dir);
             }
         }
         let now = Instant::now();
@@ -753,8 +887,13 @@ impl Trainer {
             rect.min + egui::vec2(12.0, 12.0),
             egui::vec2(rect.width() - 24.0, 60.0),
         );
+        let shown = if s.metrics.finished() {
+            &s.metrics
+        } else {
+            self.last_outcome.as_ref().unwrap_or(&s.metrics)
+        };
         ui.scope_builder(egui::UiBuilder::new().max_rect(banner), |ui| {
-            if panels::outcome_banner(ui, &s.metrics) {
+            if panels::outcome_banner(ui, shown) {
                 actions.push(PanelAction::NewAttempt);
             }
         });
@@ -766,6 +905,7 @@ impl Trainer {
         ui.scope_builder(egui::UiBuilder::new().max_rect(badge), |ui| {
             panels::device_badge(ui, &self.panel.readout.device_status);
         });
+        self.probe_overlay(ui, rect, desc);
         let press = self.stylus.hand_depth_mm() + HOVER_STANDOFF_MM;
         let text = panels::hud_text(&self.panel.readout, press, desc.stereo.name(), self.fps);
         ui.painter().text(
@@ -775,6 +915,62 @@ impl Trainer {
             egui::FontId::proportional(14.0),
             egui::Color32::from_gray(235),
         );
+    }
+}
+
+impl Trainer {
+    /// The probe's image plane in the 3D view (mono only): its face on the skin and the
+    /// plane down to the image's depth, translucent.
+    fn probe_overlay(&self, ui: &egui::Ui, rect: egui::Rect, desc: &FrameDesc) {
+        let Some(Ok(shown)) = &self.ultrasound.shown else {
+            return;
+        };
+        if desc.stereo != clem_render::StereoMode::Mono {
+            return;
+        }
+        let ppp = ui.ctx().pixels_per_point();
+        let (ew, eh) = desc.eye_size();
+        let eye = desc.eye_view(clem_render::Eye::Centre);
+        let pose = &shown.pose;
+        let half = 0.5 * f64::from(crate::ultrasound_view::IMAGE_PX) * shown.mm_per_px;
+        let depth = f64::from(crate::ultrasound_view::IMAGE_PX) * shown.mm_per_px;
+        let corners = [
+            pose.point(-half, 0.0, 0.0),
+            pose.point(half, 0.0, 0.0),
+            pose.point(half, depth, 0.0),
+            pose.point(-half, depth, 0.0),
+        ];
+        let on_screen: Option<Vec<egui::Pos2>> = corners
+            .iter()
+            .map(|p| {
+                eye.project_px(*p, ew, eh)
+                    .map(|q| rect.min + egui::vec2(q.x as f32, q.y as f32) / ppp)
+            })
+            .collect();
+        let Some(points) = on_screen else {
+            return;
+        };
+        let colour = if self.ultrasound.active {
+            egui::Color32::from_rgb(90, 200, 255)
+        } else {
+            egui::Color32::from_rgb(150, 170, 190)
+        };
+        ui.painter().add(egui::Shape::convex_polygon(
+            points.clone(),
+            colour.gamma_multiply(0.18),
+            egui::Stroke::new(1.0, colour.gamma_multiply(0.6)),
+        ));
+        ui.painter()
+            .line_segment([points[0], points[1]], egui::Stroke::new(4.0, colour));
+    }
+}
+
+/// What names the scene in the records and logs: `builtin`, or the scene's folder or CT.
+fn scene_label(options: &TrainerOptions) -> String {
+    match (&options.scene, &options.ct) {
+        (Some(dir), _) => dir.display().to_string(),
+        (None, Some(ct)) => ct.display().to_string(),
+        (None, None) => "builtin".to_owned(),
     }
 }
 

@@ -19,12 +19,16 @@
 mod app;
 pub mod device;
 pub mod frame_cost;
+pub mod history;
 pub mod input;
 pub mod loading;
 pub mod material;
 pub mod panels;
 pub mod plot;
+pub mod recording;
+pub mod settings;
 pub mod status;
+pub mod ultrasound_view;
 pub mod view3d;
 
 pub use app::{

@@ -100,3 +100,23 @@ pub fn choose_materials(
         available,
     })
 }
+
+/// Which parameter sets a run used, as its result and its record say: `file` (or null), and
+/// per tool the set's name, whether it came from the file (else the shipped one), its model,
+/// stiffness and source.
+pub fn params_json(file: Option<&Path>, materials: &MaterialChoice) -> serde_json::Value {
+    let set = |m: &ToolMaterial, from_file: bool| {
+        serde_json::json!({
+            "set": m.set,
+            "from": if from_file { "file" } else { "shipped" },
+            "model": m.model_name(),
+            "stiffness_n_per_mm": m.stiffness_n_per_mm,
+            "source": m.source,
+        })
+    };
+    serde_json::json!({
+        "file": file.map(|p| p.display().to_string()),
+        "needle": set(&materials.mechanics.needle, materials.from_file.0),
+        "finger": set(&materials.mechanics.finger, materials.from_file.1),
+    })
+}

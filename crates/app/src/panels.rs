@@ -5,6 +5,7 @@
 //! what the user asked for as [`PanelAction`]s, so it renders without a window (the
 //! `egui_kittest` snapshot tests in `tests/panels.rs`).
 
+use crate::history::{HistoryState, history_section};
 use crate::plot::ForcePlot;
 use crate::status::DeviceStatus;
 use clem_anatomy::TissueRole;
@@ -217,6 +218,8 @@ pub struct PanelState {
     pub readout: Readout,
     /// Force against depth.
     pub plot: ForcePlot,
+    /// The trainee and their records.
+    pub history: HistoryState,
 }
 
 impl PanelState {
@@ -232,6 +235,7 @@ impl PanelState {
             tissues,
             readout: Readout::default(),
             plot: ForcePlot::default(),
+            history: HistoryState::default(),
         }
     }
 }
@@ -247,6 +251,10 @@ pub enum PanelAction {
     ResetCamera,
     /// Engage (`true`) or release the servo's emergency stop.
     EmergencyStop(bool),
+    /// The trainee field was changed (the name is in [`HistoryState::trainee_edit`]).
+    TraineeChanged,
+    /// Replay the recorded procedure with this id.
+    Replay(i64),
 }
 
 /// The whole side panel's contents, top to bottom.
@@ -260,6 +268,9 @@ pub fn side_panel(ui: &mut egui::Ui, state: &mut PanelState) -> Vec<PanelAction>
                 metrics_section(ui, &state.readout, &mut actions)
             });
             section(ui, "Force against depth", |ui| state.plot.show(ui, 150.0));
+            section(ui, "Trainee and records", |ui| {
+                history_section(ui, &mut state.history, &mut actions)
+            });
             section(ui, "View", |ui| view_section(ui, state, &mut actions));
             section(ui, "Deformation model", |ui| {
                 model_section(ui, state, &mut actions)

@@ -4,7 +4,7 @@
 use crate::sim_cmd::SimArgs;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use clem_records::{CusumParams, Filter, Location, Procedure, Records, Report, SessionLog};
+use clem_records::{CusumParams, Filter, Location, Records, Report};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -128,6 +128,20 @@ pub fn run(args: &RecordsArgs) -> Result<()> {
     }
 }
 
+/// The database for a command that reads: a SQLite file that does not exist yet is refused
+/// rather than created empty.
+fn open_to_read(location: &Location) -> Result<Records> {
+    if let Some(path) = location.path()
+        && !path.exists()
+    {
+        bail!(
+            "{}: no records database there yet (clem sim --headless --trainee NAME records procedures; --db or CLEM_DB picks another)",
+            path.display()
+        );
+    }
+    Ok(Records::open(location)?)
+}
+
 fn filter(trainee: Option<&str>, since: Option<&str>) -> Result<Filter> {
     Ok(Filter {
         trainee: trainee.map(str::to_owned),
@@ -137,7 +151,7 @@ fn filter(trainee: Option<&str>, since: Option<&str>) -> Result<Filter> {
 
 fn list(location: &Location, a: &ListArgs) -> Result<()> {
     let filter = filter(a.trainee.as_deref(), a.since.as_deref())?;
-    let mut records = Records::open(location)?;
+    let mut records = open_to_read(location)?;
     let procedures = records.list(&filter)?;
     if a.json {
         let list: Vec<serde_json::Value> = procedures.iter().map(|p| p.to_json()).collect();
@@ -193,7 +207,7 @@ fn report(location: &Location, a: &ReportArgs) -> Result<()> {
     params.validate()?;
     let mut filter = filter(Some(&a.trainee), a.since.as_deref())?;
     filter.trainee = Some(a.trainee.clone());
-    let mut records = Records::open(location)?;
+    let mut records = open_to_read(location)?;
     let procedures = records.list(&filter)?;
     if procedures.is_empty() {
         bail!(
@@ -227,7 +241,7 @@ fn report(location: &Location, a: &ReportArgs) -> Result<()> {
 fn export(location: &Location, a: &ExportArgs) -> Result<()> {
     crate::paths::output_file(&a.csv, "--csv", &["csv"])?;
     let filter = filter(a.trainee.as_deref(), a.since.as_deref())?;
-    let mut records = Records::open(location)?;
+    let mut records = open_to_read(location)?;
     let procedures = records.list(&filter)?;
     std::fs::write(&a.csv, clem_records::report::export_csv(&procedures))
         .with_context(|| format!("cannot write {}", a.csv.display()))?;
@@ -240,7 +254,7 @@ fn export(location: &Location, a: &ExportArgs) -> Result<()> {
 }
 
 fn replay(location: &Location, a: &ReplayArgs) -> Result<()> {
-    let mut records = Records::open(location)?;
+    let mut records = open_to_read(location)?;
     let Some(stored) = records.get(a.id)? else {
         bail!("procedure {}: not in {}", a.id, location.display());
     };
@@ -350,31 +364,17 @@ pub fn record_run(
     let (Some(trainee), Some(rec)) = (&args.trainee, RECORDING.get()) else {
         return Ok(None);
     };
-    let jsonl = match log {
-        Some(path) => Some(
-            std::fs::read(path)
-                .with_context(|| format!("cannot read the session log {}", path.display()))?,
-        ),
-        None => None,
-    };
-    let kept_path = log
-        .filter(|p| Some(*p) != rec.temp_log.as_deref())
-        .map(|p| p.display().to_string());
-    let procedure = Procedure {
+    let run = clem_app::recording::RunInfo {
         trainee: trainee.clone(),
         started_at: rec.started_at.clone(),
         scene: rec.scene.clone(),
-        patient: args.patient.map(|s| s.to_string()),
-        device: Some(args.device.clone()),
-        device_model: Some(args.device_model.name().to_owned()),
-        params: summary.get("params").map(|p| p.to_string()),
-        log: jsonl.map(|jsonl| SessionLog {
-            path: kept_path,
-            jsonl,
-        }),
-        ..Procedure::from_summary(summary)
+        patient: args.patient,
+        device: args.device.clone(),
+        device_model: args.device_model.name().to_owned(),
     };
-    let result = Records::open(&rec.location).and_then(|mut r| r.record(&procedure));
+    let temporary = log.is_some() && log == rec.temp_log.as_deref();
+    let result =
+        clem_app::recording::record_procedure(&rec.location, &run, summary, log, temporary);
     if let Some(temp) = &rec.temp_log {
         let _ = std::fs::remove_file(temp);
     }

@@ -98,13 +98,14 @@ pub struct SimArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Record the --headless run's procedure for this trainee in the records database
-    /// (`clem records`).
-    #[arg(long, requires = "headless", value_name = "NAME")]
+    /// Record each procedure for this trainee in the records database (`clem records`): the
+    /// --headless run's, or each one done in the window (whose trainee field starts with it;
+    /// without it the window uses the trainee it remembers).
+    #[arg(long, value_name = "NAME")]
     pub trainee: Option<String>,
-    /// The records database for --trainee: a SQLite file or a postgres:// URL (else CLEM_DB,
-    /// else $XDG_DATA_HOME/clem/records.sqlite).
-    #[arg(long, requires = "trainee", value_name = "FILE|URL")]
+    /// The records database: a SQLite file or a postgres:// URL (else CLEM_DB, else
+    /// $XDG_DATA_HOME/clem/records.sqlite); --headless records only with --trainee.
+    #[arg(long, value_name = "FILE|URL")]
     pub db: Option<String>,
 }
 
@@ -176,6 +177,15 @@ pub fn run(args: &SimArgs) -> Result<()> {
             "--fast runs a --headless --script on a simulated clock; a window or a --device a \
              driver moves runs in real time: leave --fast out"
         );
+    }
+    if args.replay.is_some() && (args.trainee.is_some() || args.db.is_some()) {
+        bail!(
+            "--trainee and --db record new procedures; --replay recomputes a recorded one: \
+             leave them out"
+        );
+    }
+    if args.headless && args.db.is_some() && args.trainee.is_none() {
+        bail!("--db names where --trainee's procedures are recorded: give --trainee NAME too");
     }
     if let Some(log) = &args.replay {
         refuse_window_options(args, "--replay", "the recorded tool states are replayed")?;
@@ -365,7 +375,7 @@ fn report(
     {
         fields.remove("servo");
     }
-    json["params"] = params_json(args, materials);
+    json["params"] = clem_app::material::params_json(args.params.as_deref(), materials);
     if let Some(n) = peers_rejected {
         json["safety"]["peers_rejected"] = serde_json::json!(n);
     }
@@ -418,25 +428,6 @@ fn report(
     recorded.map(|_| ())
 }
 
-/// Which parameter sets the run used: `file` (or null), and per tool the set's name, whether
-/// it came from the file (else the shipped one), its model, stiffness and source.
-fn params_json(args: &SimArgs, materials: &MaterialChoice) -> serde_json::Value {
-    let set = |m: &clem_sim::ToolMaterial, from_file: bool| {
-        serde_json::json!({
-            "set": m.set,
-            "from": if from_file { "file" } else { "shipped" },
-            "model": m.model_name(),
-            "stiffness_n_per_mm": m.stiffness_n_per_mm,
-            "source": m.source,
-        })
-    };
-    serde_json::json!({
-        "file": args.params.as_ref().map(|p| p.display().to_string()),
-        "needle": set(&materials.mechanics.needle, materials.from_file.0),
-        "finger": set(&materials.mechanics.finger, materials.from_file.1),
-    })
-}
-
 /// `--device` as the trainer reads it.
 fn parse_device(device: &str) -> Result<clem_app::DeviceChoice> {
     device
@@ -487,6 +478,13 @@ pub fn run_window(args: &SimArgs) -> Result<()> {
         materials: Some(materials),
         stereo,
         skin_opacity,
+        records: clem_app::recording::RecordsOptions {
+            trainee: args.trainee.clone(),
+            db: args.db.clone(),
+            params_file: args.params.clone(),
+            patient: args.patient,
+            device: args.device.clone(),
+        },
         ..clem_app::TrainerOptions::default()
     })
 }

@@ -504,15 +504,22 @@ fn the_default_location_and_clem_db() {
     );
     let listed = run(&mut command(&["records", "list", "--json"], Some(&data)));
     assert_eq!(json(&listed)["procedures"].as_array().unwrap().len(), 1);
-    // CLEM_DB overrides the default, --db overrides CLEM_DB.
+    // CLEM_DB overrides the default, --db overrides CLEM_DB; reading does not create a file.
     let other = dir.path().join("other.sqlite");
+    let mut c = command(&["records", "list", "--json"], Some(&data));
+    c.env("CLEM_DB", &other);
+    refused(
+        &run(&mut c),
+        &["other.sqlite", "no records database there yet"],
+    );
+    assert!(!other.exists());
+    drop(Records::open(&Location::Sqlite(other.clone())).unwrap());
     let mut c = command(&["records", "list", "--json"], Some(&data));
     c.env("CLEM_DB", &other);
     assert_eq!(
         json(&run(&mut c))["procedures"].as_array().unwrap().len(),
         0
     );
-    assert!(other.is_file());
     let mut c = command(
         &["records", "list", "--json", "--db", file.to_str().unwrap()],
         Some(&data),

@@ -67,7 +67,8 @@ pub struct LiveOptions {
     pub servo: ServoConfig,
     /// Which clock.
     pub clock: LiveClock,
-    /// Write the first attempt's session log here (a [restart](LiveSession::restart) ends it).
+    /// Write the first attempt's session log here (a [restart](LiveSession::restart) ends it;
+    /// [`LiveSession::log_next_attempt`] names the next attempt's).
     pub log: Option<LogTarget>,
 }
 
@@ -170,7 +171,7 @@ impl LiveSession {
         scene: &Scene,
         device: Box<dyn HapticDevice>,
         config: SessionConfig,
-        options: LiveOptions,
+        mut options: LiveOptions,
     ) -> Result<Self, SimError> {
         let index = Arc::new(TissueIndex::new(scene)?);
         let skin = SkinView::new(&scene.skin()?.mesh, config.skin.clone())?;
@@ -179,16 +180,12 @@ impl LiveSession {
             ..config
         };
         let session = Session::with_index(scene, Arc::clone(&index), config.clone())?;
-        let recording = match &options.log {
-            Some(target) => Some(Recording::start(target, &config)?),
+        let recording = match options.log.take() {
+            Some(target) => Some(Recording::start(&target, &config)?),
             None => None,
         };
         let mapping = session.mapping().clone();
-        let records = recording.as_ref().map(|r| r.records.clone());
-        let (mut field, view) = session_field(session, records);
-        if let Some(r) = &recording {
-            field.watch_recorder(r.recorder.failure_flag());
-        }
+        let (mut field, view) = logged_field(session, recording.as_ref());
         let (facts, tracer) = trace_channel();
         field.trace_to(facts);
         let mut live = Self {
@@ -474,7 +471,7 @@ impl LiveSession {
     /// Starts a new attempt with the same configuration: the servo stopped and started again
     /// with a new session on `scene` (the one this session started on), on `device` when given,
     /// else on the one it ran on. A log being written is ended (with its summary); the new
-    /// attempt is not recorded.
+    /// attempt is logged only where [`Self::log_next_attempt`] said.
     pub fn restart(
         &mut self,
         scene: &Scene,
@@ -492,7 +489,11 @@ impl LiveSession {
         };
         let session = Session::with_index(scene, Arc::clone(&self.index), config.clone())?;
         self.mapping = session.mapping().clone();
-        let (mut field, view) = session_field(session, None);
+        self.recording = match self.options.log.take() {
+            Some(target) => Some(Recording::start(&target, &config)?),
+            None => None,
+        };
+        let (mut field, view) = logged_field(session, self.recording.as_ref());
         let (facts, tracer) = trace_channel();
         field.trace_to(facts);
         self.config = config;
@@ -500,6 +501,12 @@ impl LiveSession {
         self.tracer = tracer;
         self.drive = Some(self.spawn(device, field)?);
         Ok(())
+    }
+
+    /// Writes the next attempt's session log (the one the next [`Self::restart`] or
+    /// [`Self::apply`] starts) at `target`.
+    pub fn log_next_attempt(&mut self, target: LogTarget) {
+        self.options.log = Some(target);
     }
 
     /// Applies the skin parameter sets `skin` (the palpation's stiffnesses follow them, as in
@@ -578,6 +585,16 @@ impl Recording {
         recorder.finish()?;
         Ok(path)
     }
+}
+
+/// The session as the servo's field, sending its records to `recording`'s log (whose failure
+/// it watches) when given.
+fn logged_field(session: Session, recording: Option<&Recording>) -> (SessionField, SessionView) {
+    let (mut field, view) = session_field(session, recording.map(|r| r.records.clone()));
+    if let Some(r) = recording {
+        field.watch_recorder(r.recorder.failure_flag());
+    }
+    (field, view)
 }
 
 /// A simulated clock's figures after `ticks` ticks: timing figures have no meaning there.

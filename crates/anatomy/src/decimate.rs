@@ -13,6 +13,16 @@ pub const DECIMATE_MAX_RELATIVE_ERROR: f32 = 0.002;
 /// vertices are dropped, the others keep their relative order). Meshes already at or below
 /// the target are returned unchanged. Open borders are locked.
 pub fn decimate(mesh: &TriMesh, target_triangles: usize) -> Result<TriMesh, AnatomyError> {
+    decimate_within(mesh, target_triangles, DECIMATE_MAX_RELATIVE_ERROR)
+}
+
+/// [`decimate`] allowing a shape error of up to `max_relative_error` of the mesh's extent
+/// (a display mesh may lose more than a mesh that physics uses).
+pub fn decimate_within(
+    mesh: &TriMesh,
+    target_triangles: usize,
+    max_relative_error: f32,
+) -> Result<TriMesh, AnatomyError> {
     if target_triangles < 4 {
         return Err(AnatomyError::BadOption(format!(
             "decimation target must be at least 4 triangles, got {target_triangles}"
@@ -36,7 +46,7 @@ pub fn decimate(mesh: &TriMesh, target_triangles: usize) -> Result<TriMesh, Anat
         &indices,
         &adapter,
         target_triangles * 3,
-        DECIMATE_MAX_RELATIVE_ERROR,
+        max_relative_error,
         meshopt::SimplifyOptions::LockBorder,
         None,
     );

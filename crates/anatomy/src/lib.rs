@@ -28,7 +28,7 @@ pub mod segment;
 mod smooth;
 
 pub use components::{body_mask, components};
-pub use decimate::{DECIMATE_MAX_RELATIVE_ERROR, decimate};
+pub use decimate::{DECIMATE_MAX_RELATIVE_ERROR, decimate, decimate_within};
 pub use error::AnatomyError;
 pub use marching_cubes::marching_cubes;
 pub use patient::{Measurements, Patient, PatientOptions, PatientParams, Side, generate_patient};

@@ -17,7 +17,8 @@ use crate::view3d::{
 use anyhow::{Context, Result, anyhow, bail};
 use clem_haptics::{DeviceModel, HapticDevice};
 use clem_records::Location;
-use clem_render::{Camera, FrameDesc, Renderer, StereoMode};
+use clem_render::quality::LIGHT_TISSUE_TRIANGLES;
+use clem_render::{Camera, FrameDesc, Quality, QualityChoice, Renderer, StereoMode};
 use clem_sim::{LiveOptions, LiveSession, Metrics, SessionConfig, Snapshot};
 use eframe::egui;
 use eframe::egui_wgpu;
@@ -55,6 +56,8 @@ pub struct TrainerOptions {
     pub status_every: Option<Duration>,
     /// The training records: the trainee, the database, what a row says of the run.
     pub records: RecordsOptions,
+    /// The frame's detail: `Auto` draws lighter on a CPU rasteriser ([`Quality::resolve`]).
+    pub quality: QualityChoice,
 }
 
 /// The environment variable that asks for a status line every this many seconds.
@@ -85,6 +88,7 @@ impl Default for TrainerOptions {
             window_size: [1280.0, 800.0],
             status_every: None,
             records: RecordsOptions::default(),
+            quality: QualityChoice::Auto,
         }
     }
 }
@@ -348,6 +352,8 @@ struct Trainer {
     last_outcome: Option<Metrics>,
     /// The ultrasound probe and its view.
     ultrasound: UltrasoundView,
+    /// The detail the 3D view is drawn with.
+    quality: Quality,
 }
 
 impl Trainer {
@@ -360,13 +366,30 @@ impl Trainer {
     ) -> Result<Self> {
         let repaint = ctx.clone();
         let ultrasound = UltrasoundView::start(&prepared.scene, move || repaint.request_repaint())?;
-        let mut renderer = Renderer::new(
+        let info = rs.adapter.get_info();
+        let quality = Quality::resolve(options.quality, &info);
+        if quality == Quality::Light && options.quality == QualityChoice::Auto {
+            eprintln!(
+                "clem trainer: {} rasterises on the CPU: drawing at light quality (no MSAA, \
+                 no back faces of opaque meshes, the tissues under the skin decimated to at \
+                 most {LIGHT_TISSUE_TRIANGLES} triangles each, the skin in full); \
+                 --quality full draws full detail",
+                info.name
+            );
+        }
+        let mut renderer = Renderer::with_options(
             &rs.device,
             &rs.queue,
-            eframe::wgpu::TextureFormat::Rgba8UnormSrgb,
+            quality.renderer_options(eframe::wgpu::TextureFormat::Rgba8UnormSrgb),
         );
         let opacity = options.skin_opacity.clamp(0.0, 1.0);
-        let meshes = add_scene(&mut renderer, &prepared.scene, prepared.skin_index, opacity)?;
+        let meshes = add_scene(
+            &mut renderer,
+            &prepared.scene,
+            prepared.skin_index,
+            opacity,
+            quality,
+        )?;
         let stylus = Stylus::new(prepared.start_mm, -prepared.start_normal);
         let mut history = crate::history::HistoryState::default();
         let params = options
@@ -445,6 +468,7 @@ impl Trainer {
             records,
             last_outcome: None,
             ultrasound,
+            quality,
         })
     }
 
@@ -907,7 +931,8 @@ impl Trainer {
         });
         self.probe_overlay(ui, rect, desc);
         let press = self.stylus.hand_depth_mm() + HOVER_STANDOFF_MM;
-        let text = panels::hud_text(&self.panel.readout, press, desc.stereo.name(), self.fps);
+        let shown = format!("{} · {} detail", desc.stereo.name(), self.quality);
+        let text = panels::hud_text(&self.panel.readout, press, &shown, self.fps);
         ui.painter().text(
             rect.left_bottom() + egui::vec2(12.0, -12.0),
             egui::Align2::LEFT_BOTTOM,

@@ -11,7 +11,7 @@ use crate::view3d::{add_scene, apply_frame, frame_desc, home_camera};
 use anyhow::Result;
 use clem_anatomy::Scene;
 use clem_haptics::{BUTTON_2, VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget};
-use clem_render::{OffscreenRenderer, StereoMode};
+use clem_render::{OffscreenRenderer, Quality, QualityChoice, StereoMode};
 use clem_sim::needle::orientation_for;
 use clem_sim::{LiveClock, LiveOptions, LiveSession, SessionConfig};
 use eframe::egui;
@@ -29,6 +29,8 @@ pub struct FrameCostOptions {
     pub stereo: StereoMode,
     /// The skin's opacity.
     pub skin_opacity: f32,
+    /// The detail drawn with (resolved on the adapter as the trainer does).
+    pub quality: QualityChoice,
 }
 
 impl Default for FrameCostOptions {
@@ -38,6 +40,7 @@ impl Default for FrameCostOptions {
             render_size: None,
             stereo: StereoMode::Mono,
             skin_opacity: 1.0,
+            quality: QualityChoice::Auto,
         }
     }
 }
@@ -112,6 +115,8 @@ pub struct FrameCost {
     pub render_size: Option<(u32, u32)>,
     /// The GPU adapter the upload and drawing used.
     pub adapter: String,
+    /// The detail drawn with.
+    pub quality: Quality,
 }
 
 impl FrameCost {
@@ -144,6 +149,7 @@ impl FrameCost {
             "render_size": self.render_size.map(|(w, h)| format!("{w}x{h}")),
             "fps_with_render": self.fps_with_render(),
             "adapter": self.adapter,
+            "quality": self.quality.name(),
         })
     }
 }
@@ -154,13 +160,14 @@ impl FrameCost {
 pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<FrameCost> {
     let config = SessionConfig::shipped()?;
     let mut prepared = prepare(scene.clone(), config)?;
-    let mut renderer = OffscreenRenderer::new()?;
+    let (mut renderer, quality) = OffscreenRenderer::with_quality(options.quality)?;
     let adapter = renderer.adapter_summary();
     let meshes = add_scene(
         &mut renderer,
         &prepared.scene,
         prepared.skin_index,
         options.skin_opacity,
+        quality,
     )?;
     let tissues = prepared
         .scene
@@ -281,6 +288,7 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
         render: options.render_size.map(|_| Quantiles::of(&render)),
         render_size: options.render_size,
         adapter,
+        quality,
     })
 }
 

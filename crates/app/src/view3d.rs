@@ -11,15 +11,18 @@
 
 use crate::panels::StereoSettings;
 use anyhow::{Context, Result};
-use clem_anatomy::Scene;
+use clem_anatomy::{Scene, decimate_within};
+use clem_geom::TriMesh;
 use clem_render::material::palette;
 use clem_render::primitives::needle_transform;
+use clem_render::quality::LIGHT_RELATIVE_ERROR;
 use clem_render::{
-    Camera, Eye, FrameDesc, Material, MeshHandle, OutputTexture, Renderer, VertexNormals,
+    Camera, Eye, FrameDesc, Material, MeshHandle, OutputTexture, Quality, Renderer, VertexNormals,
 };
 use clem_sim::{LiveFrame, Snapshot, ToolMode};
 use eframe::egui;
 use glam::{DMat4, DQuat, DVec3};
+use std::borrow::Cow;
 use std::ops::Range;
 
 /// Length of the drawn needle, mm (an 18 G introducer needle is 60–70 mm).
@@ -52,24 +55,25 @@ impl SceneMeshes {
 }
 
 /// Adds every tissue of `scene` (its colour and opacity; the skin with `skin_opacity`), the
-/// needle and the tip marker.
+/// needle and the tip marker. At `quality` [`Quality::Light`] the tissues other than the skin
+/// are shown with decimated meshes ([`display_mesh`]).
 pub fn add_scene(
     renderer: &mut Renderer,
     scene: &Scene,
     skin_index: usize,
     skin_opacity: f32,
+    quality: Quality,
 ) -> Result<SceneMeshes> {
     let mut tissues = Vec::with_capacity(scene.tissues.len());
     for (i, t) in scene.tissues.iter().enumerate() {
-        let opacity = if i == skin_index {
-            skin_opacity
-        } else {
-            t.opacity
-        };
+        let is_skin = i == skin_index;
+        let opacity = if is_skin { skin_opacity } else { t.opacity };
         let material = Material::opaque(t.colour).with_opacity(opacity);
+        let mesh = display_mesh(&t.mesh, is_skin, quality)
+            .with_context(|| format!("cannot decimate the mesh of {} for display", t.name))?;
         tissues.push(
             renderer
-                .add_mesh(&t.mesh, material)
+                .add_mesh(&mesh, material)
                 .with_context(|| format!("cannot upload the mesh of {}", t.name))?,
         );
     }
@@ -83,6 +87,19 @@ pub fn add_scene(
         needle,
         tip,
     })
+}
+
+/// The mesh a tissue is drawn with at `quality`: its own when it `deforms` (the skin: its
+/// vertices are the deformer's) or is within the quality's budget, else decimated to it with
+/// a shape error of at most [`LIGHT_RELATIVE_ERROR`] of its extent. Physics keeps the full
+/// meshes; only the picture is lighter.
+pub fn display_mesh(mesh: &TriMesh, deforms: bool, quality: Quality) -> Result<Cow<'_, TriMesh>> {
+    match quality.display_triangles() {
+        Some(budget) if !deforms && mesh.triangle_count() > budget => Ok(Cow::Owned(
+            decimate_within(mesh, budget, LIGHT_RELATIVE_ERROR)?,
+        )),
+        _ => Ok(Cow::Borrowed(mesh)),
+    }
 }
 
 /// Places the needle and the tip marker at the snapshot's tool: in needle mode the needle

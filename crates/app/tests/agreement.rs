@@ -13,7 +13,7 @@ use clem_app::panels::StereoSettings;
 use clem_app::view3d::{add_scene, apply_frame, frame_desc};
 use clem_haptics::{BUTTON_2, DeviceModel, VirtualTarget};
 use clem_model::{AnyProfile, Profile};
-use clem_render::{Camera, OffscreenRenderer};
+use clem_render::{Camera, OffscreenRenderer, Quality};
 use clem_sim::needle::orientation_for;
 use clem_sim::{LiveOptions, LiveSession, SessionConfig, ToolMode};
 use glam::DVec3;
@@ -83,7 +83,7 @@ fn drawn_dent_and_felt_force_come_from_the_same_snapshot_and_profile() {
     let rest: Vec<DVec3> = live.skin().positions().to_vec();
     // The frame path, on a real (software) GPU when there is one.
     let mut renderer = OffscreenRenderer::new().unwrap();
-    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0).unwrap();
+    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0, Quality::Full).unwrap();
     let frame = live.frame().unwrap();
     let s = frame.snapshot;
     assert_eq!(s.mode, ToolMode::Needle);
@@ -161,7 +161,7 @@ fn under_a_fingertip_the_skin_follows_the_tip_and_the_pixels_change_there() {
         (tip - contact).length()
     );
     let mut renderer = OffscreenRenderer::new().unwrap();
-    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0).unwrap();
+    let meshes = add_scene(&mut renderer, &p.scene, p.skin_index, 1.0, Quality::Full).unwrap();
     let into = -p.start_normal;
     let camera = Camera::look_at(p.start_mm - 120.0 * into, p.start_mm, 30f64.to_radians());
     let desc = frame_desc(240, 180, camera, &StereoSettings::default());

@@ -116,16 +116,21 @@ struct ServoFigures {
     realtime_priority: bool,
 }
 
-/// A frame at 1280×720 offscreen (4× MSAA, the skin opaque) and the per-frame CPU work of a
-/// moving contact: the C-LEM deformation of the skin and the upload of the changed range.
+/// A frame at 1280×720 offscreen (the skin opaque) at full detail (4× MSAA) and at light
+/// detail ([`clem_render::Quality::Light`]), and the per-frame CPU work of a moving contact: the C-LEM deformation of the skin and the upload of the changed range.
 #[derive(Debug, Default, Serialize)]
 struct RenderFigures {
     scene: String,
     triangles: usize,
     adapter: String,
-    /// Median frame time (encode + GPU), ms, and the frame rate it gives.
+    /// Median frame time (encode + GPU) at full detail, ms, and the frame rate it gives.
     frame_ms: Option<f64>,
     fps: Option<f64>,
+    /// The same at light detail (no MSAA, the tissues under the skin decimated), and the
+    /// triangles it draws.
+    light_frame_ms: Option<f64>,
+    light_fps: Option<f64>,
+    light_triangles: usize,
     /// Median CPU time of deform + normals + upload of the changed range, µs.
     deform_upload_us: Option<f64>,
     /// The trainer's whole per-frame CPU path (deform, upload, UI) from `clem-app`.
@@ -576,35 +581,54 @@ fn million_triangle_scene() -> Result<clem_anatomy::Scene> {
 }
 
 fn render_figures(scene: &clem_anatomy::Scene, f: &mut RenderFigures, quick: bool) -> Result<()> {
-    use clem_render::{Camera, FrameDesc, Material, OffscreenRenderer, VertexNormals, ViewPreset};
-    let mut gpu = OffscreenRenderer::new()?;
-    f.adapter = gpu.adapter_summary();
-    let mut skin = None;
-    for t in &scene.tissues {
-        let h = gpu.add_mesh(&t.mesh, Material::opaque(t.colour).with_opacity(t.opacity))?;
-        f.triangles += t.mesh.triangle_count();
-        if t.role == clem_anatomy::TissueRole::Skin && skin.is_none() {
-            skin = Some((h, t));
-        }
-    }
+    use clem_render::{
+        Camera, FrameDesc, Material, OffscreenRenderer, Quality, QualityChoice, VertexNormals,
+        ViewPreset,
+    };
     let (lo, hi) = scene.bounds().context("empty scene")?;
     let desc = FrameDesc::new(
         1280,
         720,
         Camera::preset(ViewPreset::Front, lo, hi, 1280.0 / 720.0),
     );
-    gpu.render_image(&desc)?;
-    let reps = if quick { 3 } else { 7 };
-    let mut frames: Vec<f64> = (0..reps)
-        .map(|_| {
-            gpu.render_timed(&desc)
-                .map(|t| t.total().as_secs_f64() * 1e3)
-        })
-        .collect::<std::result::Result<_, _>>()?;
-    frames.sort_by(f64::total_cmp);
-    let frame_ms = frames[frames.len() / 2];
-    f.frame_ms = Some(frame_ms);
-    f.fps = Some(1e3 / frame_ms);
+    // Light first, so the full renderer is the one left for the deform-and-upload figure.
+    let mut full = None;
+    for choice in [QualityChoice::Light, QualityChoice::Full] {
+        let (mut gpu, quality) = OffscreenRenderer::with_quality(choice)?;
+        f.adapter = gpu.adapter_summary();
+        let mut skin = None;
+        let mut triangles = 0;
+        for t in &scene.tissues {
+            let is_skin = t.role == clem_anatomy::TissueRole::Skin;
+            let mesh = clem_app::view3d::display_mesh(&t.mesh, is_skin, quality)?;
+            let h = gpu.add_mesh(&mesh, Material::opaque(t.colour).with_opacity(t.opacity))?;
+            triangles += mesh.triangle_count();
+            if is_skin && skin.is_none() {
+                skin = Some((h, t));
+            }
+        }
+        gpu.render_image(&desc)?;
+        let reps = if quick { 3 } else { 7 };
+        let mut frames: Vec<f64> = (0..reps)
+            .map(|_| {
+                gpu.render_timed(&desc)
+                    .map(|t| t.total().as_secs_f64() * 1e3)
+            })
+            .collect::<std::result::Result<_, _>>()?;
+        frames.sort_by(f64::total_cmp);
+        let frame_ms = frames[frames.len() / 2];
+        if quality == Quality::Full {
+            f.triangles = triangles;
+            f.frame_ms = Some(frame_ms);
+            f.fps = Some(1e3 / frame_ms);
+            full = Some((gpu, skin));
+        } else {
+            f.light_triangles = triangles;
+            f.light_frame_ms = Some(frame_ms);
+            f.light_fps = Some(1e3 / frame_ms);
+        }
+    }
+    let (mut gpu, skin) = full.context("the full-detail renderer")?;
     if let Some((handle, tissue)) = skin {
         let mechanics = clem_sim::SkinMechanics::shipped()?;
         let normals = VertexNormals::new(&tissue.mesh);
@@ -865,15 +889,18 @@ fn print_report(r: &Report) -> Result<()> {
     }
     outln!()?;
     outln!(
-        "Rendering at 1280×720 offscreen (4× MSAA, opaque skin), and a moving contact's CPU work per frame"
+        "Rendering at 1280×720 offscreen (opaque skin) at full detail (4× MSAA) and light (no MSAA, no back faces of opaque meshes, tissues under the skin decimated), and a moving contact's CPU work per frame"
     )?;
     for f in &r.render {
         match (f.frame_ms, &f.skipped) {
             (Some(ms), None) => outln!(
-                "  {:<22} {:>9} triangles  frame {ms:>8.1} ms ({:.1} fps)  deform + upload {:>8.1} µs  trainer CPU per frame {:>8.1} µs  on {}",
+                "  {:<22} full {:>9} triangles {ms:>8.1} ms ({:.1} fps)  light {:>9} triangles {:>8.1} ms ({:.1} fps)  deform + upload {:>8.1} µs  trainer CPU per frame {:>8.1} µs  on {}",
                 f.scene,
                 f.triangles,
                 f.fps.unwrap_or(f64::NAN),
+                f.light_triangles,
+                f.light_frame_ms.unwrap_or(f64::NAN),
+                f.light_fps.unwrap_or(f64::NAN),
                 f.deform_upload_us.unwrap_or(f64::NAN),
                 f.cpu_frame_us.unwrap_or(f64::NAN),
                 f.adapter

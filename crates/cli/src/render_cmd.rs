@@ -6,8 +6,8 @@ use clap::Args;
 use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster};
 use clem_render::{
-    Camera, FrameDesc, Material, MeshHandle, OffscreenRenderer, StereoMode, VertexNormals,
-    ViewPreset, save_png,
+    Camera, FrameDesc, Material, MeshHandle, OffscreenRenderer, Quality, QualityChoice, StereoMode,
+    VertexNormals, ViewPreset, save_png,
 };
 use clem_sim::SkinMechanics;
 use std::path::PathBuf;
@@ -40,6 +40,10 @@ pub struct RenderArgs {
     /// ...this deep along the skin's inward normal, mm (the C-LEM finger profile).
     #[arg(long, value_parser = crate::parse::finite, allow_hyphen_values = true, requires = "contact")]
     depth: Option<f64>,
+    /// The detail: auto (light on a CPU rasteriser: no MSAA, the tissues under the skin
+    /// decimated; full on a GPU), full or light.
+    #[arg(long, default_value = "auto", value_parser = crate::sim_cmd::parse_quality)]
+    quality: QualityChoice,
     /// Image size, WIDTHxHEIGHT pixels.
     #[arg(long, default_value = "1280x720")]
     size: String,
@@ -96,8 +100,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         (Some(contact), Some(depth)) => Some(press_skin(&scene, contact, depth)?),
         _ => None,
     };
-    let mut gpu = OffscreenRenderer::new()?;
-    let skin_handle = add_scene(&mut gpu, &scene, args)?;
+    let (mut gpu, quality) = OffscreenRenderer::with_quality(args.quality)?;
+    let skin_handle = add_scene(&mut gpu, &scene, args, quality)?;
     let contact_tip = press.as_ref().map(|p| p.tip);
     if let (Some(handle), Some(press)) = (skin_handle, press) {
         if let Some(changed) = press.changed {
@@ -126,6 +130,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
                 "stereo": stereo.name(),
                 "view": args.view,
                 "adapter": gpu.adapter_summary(),
+                "quality": quality.name(),
                 "frame_ms": frame_ms,
                 "tissues": scene.tissues.len(),
                 "contact_tip_mm": contact_tip.map(|p| p.to_array()),
@@ -133,7 +138,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         )?;
     } else {
         outln!(
-            "wrote {} ({width}×{height}, {}, {} tissues) in {frame_ms:.0} ms on {}",
+            "wrote {} ({width}×{height}, {}, {} tissues, {quality} detail) in {frame_ms:.0} ms on {}",
             args.out.display(),
             stereo.name(),
             scene.tissues.len(),
@@ -182,16 +187,17 @@ fn add_scene(
     gpu: &mut OffscreenRenderer,
     scene: &Scene,
     args: &RenderArgs,
+    quality: Quality,
 ) -> Result<Option<MeshHandle>> {
     let mut skin = None;
     for tissue in &scene.tissues {
+        let is_skin = tissue.role == TissueRole::Skin;
         let mut material = Material::opaque(tissue.colour).with_opacity(tissue.opacity);
-        if tissue.role == TissueRole::Skin
-            && let Some(o) = args.skin_opacity
-        {
+        if is_skin && let Some(o) = args.skin_opacity {
             material = material.with_opacity(o as f32);
         }
-        let handle = gpu.add_mesh(&tissue.mesh, material)?;
+        let mesh = clem_app::view3d::display_mesh(&tissue.mesh, is_skin, quality)?;
+        let handle = gpu.add_mesh(&mesh, material)?;
         if tissue.role == TissueRole::Skin && skin.is_none() {
             skin = Some(handle);
         }

@@ -33,6 +33,10 @@ pub struct SimArgs {
     /// The trainer's skin opacity to start with, 0..1 (1 when left out).
     #[arg(long, value_parser = crate::parse::finite_f32, allow_hyphen_values = true)]
     pub skin_opacity: Option<f32>,
+    /// The trainer's detail: auto (light on a CPU rasteriser such as llvmpipe: no MSAA, the
+    /// tissues under the skin decimated; full on a GPU), full or light.
+    #[arg(long, value_parser = parse_quality)]
+    pub quality: Option<clem_render::QualityChoice>,
     /// Run without a window: a virtual device driven by --script, or the --device given (a
     /// driver moves the tool) for --duration-s.
     #[arg(long)]
@@ -138,6 +142,7 @@ impl SimArgs {
             device: "virtual".to_owned(),
             stereo: None,
             skin_opacity: None,
+            quality: None,
             headless: false,
             duration_s: None,
             script: None,
@@ -428,6 +433,11 @@ fn report(
     recorded.map(|_| ())
 }
 
+/// `--quality` as clap reads it.
+pub fn parse_quality(text: &str) -> Result<clem_render::QualityChoice, String> {
+    text.parse()
+}
+
 /// `--device` as the trainer reads it.
 fn parse_device(device: &str) -> Result<clem_app::DeviceChoice> {
     device
@@ -455,6 +465,9 @@ fn refuse_display_options(args: &SimArgs, mode: &str) -> Result<()> {
     if args.skin_opacity.is_some() {
         bail!("--skin-opacity has no effect with {mode} (no window); leave it out");
     }
+    if args.quality.is_some() {
+        bail!("--quality has no effect with {mode} (no window); leave it out");
+    }
     Ok(())
 }
 
@@ -478,6 +491,7 @@ pub fn run_window(args: &SimArgs) -> Result<()> {
         materials: Some(materials),
         stereo,
         skin_opacity,
+        quality: args.quality.unwrap_or_default(),
         records: clem_app::recording::RecordsOptions {
             trainee: args.trainee.clone(),
             db: args.db.clone(),

@@ -127,6 +127,67 @@ fn a_contact_changes_pixels_only_around_itself() {
     assert!(far < 60.0, "a pixel {far:.0} px from the dent changed");
 }
 
+/// Light detail (no MSAA, no back faces of opaque meshes, the tissues under the skin
+/// decimated) draws the same picture as full detail but for the edges: the same vessels
+/// through the skin at 0.3, and few pixels far from their full-detail colour.
+#[test]
+fn light_detail_draws_the_full_detail_picture() {
+    let dir = tempfile::tempdir().unwrap();
+    let see_through = ["--skin-opacity", "0.3", "--view", "oblique"];
+    let full = render(
+        dir.path(),
+        "full.png",
+        &[&see_through[..], &["--quality", "full"]].concat(),
+    );
+    let light = render(
+        dir.path(),
+        "light.png",
+        &[&see_through[..], &["--quality", "light"]].concat(),
+    );
+    let (mut sum, mut far) = (0.0, 0usize);
+    for (a, b) in full.pixels().zip(light.pixels()) {
+        let d = (0..3)
+            .map(|c| (i32::from(a.0[c]) - i32::from(b.0[c])).abs())
+            .max()
+            .unwrap_or(0);
+        sum += f64::from(d);
+        far += usize::from(d > 40);
+    }
+    let n = (full.width() * full.height()) as f64;
+    let (mean, far_share) = (sum / n, far as f64 / n);
+    println!(
+        "light vs full: mean {mean:.2} levels, {:.3} % of pixels off by > 40",
+        100.0 * far_share
+    );
+    assert!(mean < 2.0, "mean difference {mean:.2} levels");
+    assert!(
+        far_share < 0.01,
+        "{:.2} % of pixels off by > 40 levels",
+        100.0 * far_share
+    );
+    for (name, f) in [
+        ("vein", is_vein as fn(&image::Rgba<u8>) -> bool),
+        ("artery", is_artery),
+    ] {
+        let (a, b) = (count(&full, f) as f64, count(&light, f) as f64);
+        assert!(a > 500.0, "{name}: {a} px at full detail");
+        // A vessel is a few pixels across here: MSAA's blended edge pixels alone move its
+        // count by several per cent.
+        assert!((b - a).abs() < 0.1 * a, "{name}: {b} px light, {a} px full");
+    }
+    let said = common::json(&clem(&[
+        "render",
+        "--out",
+        dir.path().join("q.png").to_str().unwrap(),
+        "--size",
+        SIZE,
+        "--quality",
+        "light",
+        "--json",
+    ]));
+    assert_eq!(said["quality"], "light", "{said}");
+}
+
 #[test]
 fn bad_render_arguments_are_one_line() {
     fails(
@@ -140,6 +201,10 @@ fn bad_render_arguments_are_one_line() {
     fails(
         &["render", "--out", "/tmp/x.png", "--skin-opacity", "2"],
         &["skin-opacity"],
+    );
+    fails(
+        &["render", "--out", "/tmp/x.png", "--quality", "fast"],
+        &["fast", "auto, full or light"],
     );
     fails(
         &["render", "--out", "/no/such/dir/x.png"],

@@ -46,6 +46,7 @@ pub mod normals;
 pub mod offscreen;
 pub mod oit;
 pub mod primitives;
+pub mod quality;
 mod renderer;
 pub mod stereo;
 mod targets;
@@ -56,6 +57,7 @@ pub use material::Material;
 pub use mesh::MeshHandle;
 pub use normals::VertexNormals;
 pub use offscreen::{FrameTiming, HeadlessGpu, OffscreenRenderer, headless_gpu, save_png};
+pub use quality::{Quality, QualityChoice, is_cpu_adapter};
 pub use renderer::{
     DEFAULT_EYE_SEPARATION_MM, FrameDesc, FrameStats, OutputTexture, Renderer, RendererOptions,
 };

@@ -1,6 +1,7 @@
 //! Headless rendering: a device of its own, frames captured to images, frame timing.
 
 use crate::RenderError;
+use crate::quality::{Quality, QualityChoice};
 use crate::renderer::{FrameDesc, FrameStats, OutputTexture, Renderer, RendererOptions};
 use image::RgbaImage;
 use std::path::Path;
@@ -158,6 +159,16 @@ impl OffscreenRenderer {
                 ..RendererOptions::default()
             },
         )
+    }
+
+    /// A renderer on a headless device at the quality `choice` gives on its adapter
+    /// ([`Quality::resolve`]), and that quality.
+    pub fn with_quality(choice: QualityChoice) -> Result<(Self, Quality), RenderError> {
+        let gpu = headless_gpu()?;
+        let quality = Quality::resolve(choice, &gpu.adapter_info);
+        let options = quality.renderer_options(RendererOptions::default().target_format);
+        let renderer = Self::from_gpu(&gpu, options)?;
+        Ok((renderer, quality))
     }
 
     /// A renderer on an existing device. The target format must be `Rgba8UnormSrgb` (the

@@ -8,6 +8,7 @@ use crate::loading::{Loader, PreparedScene, SceneSource};
 use crate::material::{FINGER_SET, MaterialChoice, NEEDLE_SET, choose_materials};
 use crate::panels::{self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle};
 use crate::recording::{RecordsOptions, WindowRecords};
+use crate::replay::{PathMarkers, REPLAY_SKIN_OPACITY, Replay, ReplaySource, read_replay_log};
 use crate::status::{DeviceMonitor, DeviceStatus};
 use crate::ultrasound_view::UltrasoundView;
 use crate::view3d::{
@@ -19,7 +20,7 @@ use clem_haptics::{DeviceModel, HapticDevice};
 use clem_records::Location;
 use clem_render::quality::LIGHT_TISSUE_TRIANGLES;
 use clem_render::{Camera, FrameDesc, Quality, QualityChoice, Renderer, StereoMode};
-use clem_sim::{LiveOptions, LiveSession, Metrics, SessionConfig, Snapshot};
+use clem_sim::{LiveOptions, LiveSession, Log, Metrics, PlaybackDevice, SessionConfig, Snapshot};
 use eframe::egui;
 use eframe::egui_wgpu;
 use std::ffi::OsStr;
@@ -58,6 +59,9 @@ pub struct TrainerOptions {
     pub records: RecordsOptions,
     /// The frame's detail: `Auto` draws lighter on a CPU rasteriser ([`Quality::resolve`]).
     pub quality: QualityChoice,
+    /// Start by replaying this session log ([`crate::replay`]; it must have been recorded
+    /// with this window's configuration).
+    pub replay: Option<ReplaySource>,
 }
 
 /// The environment variable that asks for a status line every this many seconds.
@@ -89,6 +93,7 @@ impl Default for TrainerOptions {
             status_every: None,
             records: RecordsOptions::default(),
             quality: QualityChoice::Auto,
+            replay: None,
         }
     }
 }
@@ -354,6 +359,10 @@ struct Trainer {
     ultrasound: UltrasoundView,
     /// The detail the 3D view is drawn with.
     quality: Quality,
+    /// The recorded procedure being replayed, if one is.
+    replay: Option<Replay>,
+    /// The replayed needle's path.
+    path_markers: PathMarkers,
 }
 
 impl Trainer {
@@ -390,6 +399,7 @@ impl Trainer {
             opacity,
             quality,
         )?;
+        let path_markers = PathMarkers::new(&mut renderer)?;
         let stylus = Stylus::new(prepared.start_mm, -prepared.start_normal);
         let mut history = crate::history::HistoryState::default();
         let params = options
@@ -439,7 +449,7 @@ impl Trainer {
         panel.skin_opacity = opacity;
         panel.stereo.mode = options.stereo;
         panel.history = history;
-        Ok(Self {
+        let mut trainer = Self {
             prepared,
             renderer,
             meshes,
@@ -469,7 +479,74 @@ impl Trainer {
             last_outcome: None,
             ultrasound,
             quality,
-        })
+            replay: None,
+            path_markers,
+        };
+        if let Some(source) = &options.replay {
+            let log = read_replay_log(&source.log, trainer.live.config())?;
+            trainer.start_replay(&log, source.label.clone())?;
+        }
+        Ok(trainer)
+    }
+
+    /// Plays `log` back in place of the device (see [`crate::replay`]): the procedure in
+    /// progress ends (and is recorded), the skin turns see-through, the mouse only moves the
+    /// camera. New attempt (N) returns to training.
+    fn start_replay(&mut self, log: &Log, label: String) -> Result<()> {
+        let device = PlaybackDevice::new(log, self.device_model.capabilities())?;
+        let metrics = self.live.snapshot().metrics;
+        self.hand = None;
+        self.stylus.withdraw_now();
+        self.live
+            .restart(&self.prepared.scene, Some(Box::new(device)))
+            .context("cannot start the replay")?;
+        self.records.ended(&metrics, &mut self.panel.history);
+        let saved = self
+            .replay
+            .take()
+            .map_or(self.panel.skin_opacity, |r| r.saved_opacity);
+        self.panel.skin_opacity = REPLAY_SKIN_OPACITY;
+        self.panel.history.message = Some((
+            format!(
+                "replaying {label}: the skin see-through, the needle's path in yellow; New \
+                 attempt (N) returns to training"
+            ),
+            false,
+        ));
+        self.replay = Some(Replay::new(label, saved));
+        self.last_outcome = None;
+        self.after_restart();
+        Ok(())
+    }
+
+    /// Ends the replay: the skin as it was, the path hidden, a new procedure on the chosen
+    /// device (opened again: the replay had taken its place).
+    fn leave_replay(&mut self) -> Result<()> {
+        let Some(replay) = self.replay.take() else {
+            return Ok(());
+        };
+        self.panel.skin_opacity = replay.saved_opacity;
+        self.panel.history.message = None;
+        self.path_markers.show(&mut self.renderer, &[])?;
+        let log = self.records.next_log();
+        self.live.log_next_attempt(log);
+        self.stylus.withdraw_now();
+        let device = self.open_device()?;
+        self.live.restart(&self.prepared.scene, Some(device))?;
+        self.after_restart();
+        Ok(())
+    }
+
+    /// Replays the recorded procedure `id` whose session log the records thread sent.
+    fn replay_recorded(&mut self, id: i64, jsonl: &[u8]) -> Result<()> {
+        let path = std::env::temp_dir().join(format!(
+            "clem-window-replay-{}-{id}.jsonl",
+            std::process::id()
+        ));
+        std::fs::write(&path, jsonl).with_context(|| format!("cannot write {}", path.display()))?;
+        let log = read_replay_log(&path, self.live.config());
+        let _ = std::fs::remove_file(&path);
+        self.start_replay(&log?, format!("procedure {id}"))
     }
 
     /// The window closes: the session ends (its log closed) and its procedure is recorded.
@@ -503,6 +580,9 @@ impl Trainer {
     /// take the stylus out of the skin first: a new session starts where it is), or opened
     /// again when its servo ended in an error.
     fn restart(&mut self) -> Result<()> {
+        if self.replay.is_some() {
+            return self.leave_replay();
+        }
         self.next_procedure(Self::restart_session)
     }
 
@@ -571,7 +651,7 @@ impl Trainer {
 
     fn handle(&mut self, action: PanelAction) {
         let result = match action {
-            PanelAction::ApplyModel => self.apply_model(),
+            PanelAction::ApplyModel => self.leave_replay().and_then(|()| self.apply_model()),
             PanelAction::NewAttempt => self.restart(),
             PanelAction::ResetCamera => {
                 self.camera = None;
@@ -701,16 +781,19 @@ impl Trainer {
         };
         self.panel.readout = self.readout(&snapshot);
         let mut actions = Vec::new();
-        for (id, _log) in self.records.poll(&mut self.panel.history) {
-            self.panel.history.message = Some((
-                format!(
-                    "procedure {id}: replay in the window is not built yet (clem records replay {id} --json recomputes it)"
-                ),
-                true,
-            ));
+        for (id, jsonl) in self.records.poll(&mut self.panel.history) {
+            if let Err(e) = self.replay_recorded(id, &jsonl) {
+                self.panel.history.message = Some((format!("procedure {id}: {e:#}"), true));
+            }
+        }
+        if let Some(replay) = &mut self.replay {
+            replay.track(&snapshot);
+            if let Err(e) = self.path_markers.show(&mut self.renderer, replay.path()) {
+                self.error = Some(format!("{e:#}"));
+            }
         }
         let out_of_skin = !snapshot.inserted && snapshot.skin_contact.is_none();
-        if snapshot.metrics.finished() && out_of_skin {
+        if snapshot.metrics.finished() && out_of_skin && self.replay.is_none() {
             // The procedure ended at its outcome and the needle is out: record it, start anew.
             actions.push(PanelAction::NewAttempt);
         }

@@ -26,6 +26,7 @@ pub mod material;
 pub mod panels;
 pub mod plot;
 pub mod recording;
+pub mod replay;
 pub mod settings;
 pub mod status;
 pub mod ultrasound_view;

@@ -182,3 +182,28 @@ fn a_database_that_cannot_be_written_is_one_message_and_the_log_is_kept() {
     assert!(first.exists(), "the session log is kept");
     worker.finish();
 }
+
+/// The window's replay takes a log recorded with its own configuration and refuses, in one
+/// line naming the file, one recorded with another (its header's hash).
+#[test]
+fn a_replay_needs_the_configuration_it_was_recorded_with() {
+    let dir = tempfile::tempdir().unwrap();
+    let (first, second) = (dir.path().join("a.jsonl"), dir.path().join("b.jsonl"));
+    two_attempts(&first, &second);
+    // As the live session holds it: the device's limits in place of the shipped ones.
+    let shipped = SessionConfig {
+        device: VirtualDeviceConfig::default().capabilities,
+        ..SessionConfig::shipped().unwrap()
+    };
+    let log = clem_app::replay::read_replay_log(&first, &shipped).unwrap();
+    assert!(log.ticks.len() > 3000, "{} ticks", log.ticks.len());
+    let mut other = shipped.clone();
+    other.skin.finger.stiffness_n_per_mm *= 2.0;
+    let refused = clem_app::replay::read_replay_log(&first, &other).unwrap_err();
+    let line = format!("{refused:#}");
+    assert!(!line.contains('\n'), "{line}");
+    assert!(
+        line.contains("a.jsonl") && line.contains("another session configuration"),
+        "{line}"
+    );
+}

@@ -110,7 +110,7 @@ fn main() -> ExitCode {
         Err(e) => return clap_error(e),
     };
     let result = match cli.command {
-        None => sim_cmd::run_window(&sim_cmd::SimArgs::trainer_defaults()),
+        None => sim_cmd::run_window(&sim_cmd::SimArgs::trainer_defaults(), None),
         Some(Command::Profile(a)) => profile_cmd::run(&a),
         Some(Command::Lem(a)) => lem_cmd::run(&a),
         Some(Command::Deform(a)) => deform_cmd::run(&a),

@@ -41,7 +41,9 @@ pub enum RecordsCommand {
     List(ListArgs),
     /// One trainee's report: learning curves, complication rates, CUSUM, trend (HTML).
     Report(ReportArgs),
-    /// Recompute a recorded procedure from its stored session log (as `clem sim --replay`).
+    /// Watch a recorded procedure again in the window (its stored session log played back,
+    /// the skin see-through, the needle's path drawn), or with --json recompute it headless
+    /// (as `clem sim --replay`).
     Replay(ReplayArgs),
     /// Every column of the procedures as CSV.
     Export(ExportArgs),
@@ -296,23 +298,38 @@ fn replay(location: &Location, a: &ReplayArgs) -> Result<()> {
         }
     }
     if !a.json {
+        // In the window: the recorded log played back on the scene it was recorded on.
         outln!(
-            "procedure {} of {} ({}, {}):",
+            "procedure {} of {} ({}, {}): replaying it in the window",
             stored.id,
             p.trainee,
             p.started_at,
             p.outcome
         )?;
+        let result = clem_sim::read_log(&temp)
+            .with_context(|| format!("procedure {}: its stored session log", a.id))
+            .and_then(|log| {
+                if log.header.scene != "builtin" {
+                    sim.scene = Some(PathBuf::from(&log.header.scene));
+                }
+                sim.replay = None;
+                let source = clem_app::replay::ReplaySource {
+                    log: temp.clone(),
+                    label: format!("procedure {} of {}", stored.id, p.trainee),
+                };
+                crate::sim_cmd::run_window(&sim, Some(source))
+            });
+        let _ = std::fs::remove_file(&temp);
+        return result.with_context(|| {
+            format!(
+                "procedure {} (clem records replay {} --json recomputes it without a window)",
+                a.id, a.id
+            )
+        });
     }
     let result = crate::sim_cmd::run(&sim);
     let _ = std::fs::remove_file(&temp);
     result?;
-    if !a.json {
-        outln!(
-            "(the window's replay of a recorded procedure is not built yet: save the log with \
-             --save-log FILE and recompute it with clem sim --replay FILE)"
-        )?;
-    }
     Ok(())
 }
 

@@ -203,7 +203,7 @@ pub fn run(args: &SimArgs) -> Result<()> {
         return run_replay(args, log);
     }
     if !args.headless {
-        return run_window(args);
+        return run_window(args, None);
     }
     let max_duration_s = args.max_duration_s.unwrap_or(MAX_DURATION_S);
     if !(max_duration_s.is_finite() && max_duration_s > 0.0) {
@@ -472,7 +472,8 @@ fn refuse_display_options(args: &SimArgs, mode: &str) -> Result<()> {
 }
 
 /// Opens the trainer window.
-pub fn run_window(args: &SimArgs) -> Result<()> {
+/// Opens the trainer window; with `replay`, it starts by playing that session log back.
+pub fn run_window(args: &SimArgs, replay: Option<clem_app::replay::ReplaySource>) -> Result<()> {
     let device = parse_device(&args.device)?;
     let stereo_name = args.stereo.as_deref().unwrap_or("mono");
     let stereo = clem_render::StereoMode::parse(stereo_name).with_context(|| {
@@ -499,6 +500,7 @@ pub fn run_window(args: &SimArgs) -> Result<()> {
             patient: args.patient,
             device: args.device.clone(),
         },
+        replay,
         ..clem_app::TrainerOptions::default()
     })
 }

@@ -15,6 +15,7 @@
 //! - [`SkinView`]: the Deformer applied to the skin with the contact the servo renders.
 //! - [`LiveSession`]: the one runtime of a running procedure (servo, session, skin view, log)
 //!   that the window, the headless runs, the frame-cost measurement and `clem bench` use.
+//! - [`PlaybackDevice`]: a recorded session's tool states as a device, to watch it again.
 //! - [`trace`]: the per-tick force trace (CSV), the tissue's force beside the device's.
 
 mod error;
@@ -26,6 +27,7 @@ pub mod mapping;
 pub mod metrics;
 pub mod needle;
 pub mod palpation;
+pub mod playback;
 pub mod record;
 pub mod script;
 pub mod session;
@@ -40,6 +42,7 @@ pub use headless::{HeadlessOptions, RunResult, TraceSummary, replay, run_driven,
 pub use live::{LiveClock, LiveEnd, LiveFrame, LiveOptions, LiveSession, LogTarget};
 pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};
+pub use playback::PlaybackDevice;
 pub use record::{Header, Log, Recorder, config_hash, config_json, read_log};
 pub use script::{Script, Trajectory};
 pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMaterial, ToolMode};

@@ -150,7 +150,35 @@ struct Report {
     mesh: MeshFigures,
     servo: Vec<ServoFigures>,
     render: Vec<RenderFigures>,
+    ultrasound: Vec<UltrasoundFigures>,
     patient: PatientFigures,
+}
+
+/// A B-mode frame on the built-in phantom at its insertion site (short axis, the probe
+/// pressed 8 mm: the skin deformed and the vein collapsed), on the CPU.
+#[derive(Debug, Serialize)]
+struct UltrasoundFigures {
+    /// Image side, px.
+    size: u32,
+    /// Median frame time, ms.
+    median_ms: f64,
+}
+
+/// Times `clem_ultrasound` frames of 256² and 512² pixels (issue 13: under 10 and 30 ms).
+fn bench_ultrasound(quick: bool) -> Result<Vec<UltrasoundFigures>> {
+    let (scene, _) = crate::sim_cmd::load_scene(None)?;
+    let us = clem_ultrasound::UltrasoundScene::new(&scene)?;
+    let site = scene
+        .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
+        .context("the built-in phantom has no insertion site")?;
+    [256, 512]
+        .into_iter()
+        .map(|size| {
+            let median_ms =
+                clem_ultrasound::bench_frames(&us, site, size, if quick { 10 } else { 30 })?;
+            Ok(UltrasoundFigures { size, median_ms })
+        })
+        .collect()
 }
 
 /// `clem patient` without --scene: generating patients (issue 12: under 3 s each).
@@ -215,7 +243,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         &[100, 200, 300]
     };
-    let bar = ProgressBar::new((sides.len() + grids.len() + 6) as u64);
+    let bar = ProgressBar::new((sides.len() + grids.len() + 7) as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} [{elapsed}]")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
@@ -247,6 +275,9 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     bar.set_message("render, 1280×720 offscreen");
     let render = bench_render(args.quick);
     bar.inc(1);
+    bar.set_message("ultrasound, 256² and 512²");
+    let ultrasound = bench_ultrasound(args.quick)?;
+    bar.inc(1);
     bar.set_message("patient generator");
     let patient = bench_patient(args.quick)?;
     bar.inc(1);
@@ -259,6 +290,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         mesh,
         servo,
         render,
+        ultrasound,
         patient,
     };
     if args.json {
@@ -911,6 +943,17 @@ fn print_report(r: &Report) -> Result<()> {
                 reason.as_deref().unwrap_or("unknown")
             )?,
         }
+    }
+    outln!()?;
+    outln!(
+        "Ultrasound (B-mode, CPU) on the built-in phantom, short axis at the insertion site, pressed 8 mm"
+    )?;
+    for u in &r.ultrasound {
+        outln!(
+            "  {0}×{0} px: median {1:.1} ms per frame",
+            u.size,
+            u.median_ms
+        )?;
     }
     let p = &r.patient;
     outln!()?;

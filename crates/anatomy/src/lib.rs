@@ -15,6 +15,7 @@
 //!   and the `scene.toml` format ([`SceneFile`]).
 
 mod components;
+pub mod ct_vessels;
 mod decimate;
 mod error;
 mod marching_cubes;

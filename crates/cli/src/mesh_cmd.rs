@@ -1,11 +1,14 @@
 //! `clem mesh`: an isosurface of a CT (DICOM series folder or NIfTI file) as a mesh file, or
-//! with `--scene DIR` a whole scene (skin, bone, lung and label-mask tissues).
+//! with `--scene DIR` a whole scene (skin, bone, lung and label-mask tissues; with
+//! `--vessels auto` the subclavian vessels placed from the CT's bone and lung, see
+//! [`clem_anatomy::ct_vessels`]).
 
 use crate::sanity;
 use anyhow::{Context, Result};
-use clap::{ArgGroup, Args};
+use clap::{ArgGroup, Args, ValueEnum};
+use clem_anatomy::ct_vessels::{CtVessels, ct_vessels};
 use clem_anatomy::{
-    LabelMap, SceneOptions, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, TissueRole, body_mask,
+    LabelMap, SceneOptions, Side, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, TissueRole, body_mask,
     marching_cubes, scene_from_ct, taubin_smooth, write_scene,
 };
 use clem_geom::Volume;
@@ -52,12 +55,32 @@ pub struct MeshArgs {
     /// A landmark for the scene, NAME=X,Y,Z in mm (e.g. insertion_site=-60,5,-30).
     #[arg(long, requires = "scene", allow_hyphen_values = true)]
     landmark: Vec<String>,
+    /// Place the subclavian vein and artery for a CT that does not show them (no contrast, no
+    /// masks): `auto` finds the clavicle, the first rib, the manubrium and the lung apex in
+    /// the CT's bone and lung, routes the vessels between them clear of bone and lung, and
+    /// places every landmark (docs/vessels-auto.md).
+    #[arg(long, value_enum, requires = "scene")]
+    vessels: Option<Vessels>,
+    /// The procedure side for --vessels: right or left.
+    #[arg(long, requires = "vessels", value_parser = parse_side)]
+    side: Option<Side>,
     /// Decimate each scene tissue to at most this many triangles (meshopt).
     #[arg(long, default_value_t = 400_000, requires = "scene")]
     max_triangles: usize,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
+}
+
+/// How the vessels of a scene are placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Vessels {
+    /// From the CT's bone and lung by the generator's anatomical rules.
+    Auto,
+}
+
+fn parse_side(text: &str) -> Result<Side, String> {
+    Side::parse(text).map_err(|e| e.to_string())
 }
 
 /// A CT and what reading it said.
@@ -185,7 +208,7 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         });
     }
     let read_s = t.elapsed().as_secs_f64();
-    let options = SceneOptions {
+    let mut options = SceneOptions {
         skin_hu: args.iso.unwrap_or(-300.0),
         surface: SurfaceOptions {
             smooth_iterations: if args.smooth > 0 { args.smooth } else { 10 },
@@ -194,12 +217,48 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         landmarks,
         ..SceneOptions::default()
     };
+    let t = Instant::now();
+    let vessels = match args.vessels {
+        Some(Vessels::Auto) => {
+            let side = args.side.unwrap_or_default();
+            let found = ct_vessels(&ct.volume, &options, side, &mut |step| {
+                spinner.set_message(step.to_owned());
+            })
+            .map_err(|e| {
+                anyhow::anyhow!(
+                    "--ct {} --vessels auto ({} side): {e}",
+                    args.ct.display(),
+                    side.name()
+                )
+            });
+            let found = match found {
+                Ok(found) => found,
+                Err(e) => {
+                    spinner.finish_and_clear();
+                    return Err(e);
+                }
+            };
+            // The caller's landmarks stay; the found ones fill the rest.
+            for (n, p) in &found.landmarks {
+                if !options.landmarks.iter().any(|(m, _)| m == n) {
+                    options.landmarks.push((n.clone(), *p));
+                }
+            }
+            Some(found)
+        }
+        None => None,
+    };
+    let vessels_s = t.elapsed().as_secs_f64();
     let name = stem(&args.ct);
     let t = Instant::now();
-    let (scene, report) = scene_from_ct(&name, &ct.volume, &labels, &options, &mut |step| {
+    let (mut scene, report) = scene_from_ct(&name, &ct.volume, &labels, &options, &mut |step| {
         spinner.set_message(step.to_owned());
     })
     .with_context(|| format!("cannot build a scene from {}", args.ct.display()))?;
+    if let Some(v) = &vessels {
+        spinner.set_message("meshing the vessels".to_owned());
+        scene.tissues.extend(v.tissues(&options.surface)?);
+    }
     let build_s = t.elapsed().as_secs_f64();
     spinner.set_message("checking the landmarks given".to_owned());
     check_landmarks(&scene, &args.landmark)?;
@@ -251,7 +310,9 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
                 "bone_components": report.bone_components,
                 "lung_components": report.lung_components,
                 "notes": notes,
+                "vessels": vessels.as_ref().map(vessels_json),
                 "read_s": read_s,
+                "vessels_s": vessels_s,
                 "build_s": build_s,
             })
         )?;
@@ -276,8 +337,101 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         for n in notes {
             outln!("  note: {n}")?;
         }
+        if let Some(v) = &vessels {
+            print_vessels(v, vessels_s)?;
+        }
     }
     Ok(())
+}
+
+/// `(x, y, z)` in mm with one decimal.
+fn mm(p: clem_geom::DVec3) -> String {
+    format!("({:.1}, {:.1}, {:.1})", p.x, p.y, p.z)
+}
+
+/// What `--vessels auto` found and how the vessels lie, for a reader.
+fn print_vessels(v: &CtVessels, seconds: f64) -> Result<()> {
+    let f = &v.found;
+    let c = &v.clearances;
+    let (first, last) = (f.clavicle.first(), f.clavicle.last());
+    outln!(
+        "  vessels ({} side) placed in {seconds:.1} s:",
+        v.side.name()
+    )?;
+    outln!("    midline x = {:.1} mm", f.midline_x_mm)?;
+    outln!("    manubrium top {} mm", mm(f.manubrium_top))?;
+    if let (Some(a), Some(b)) = (first, last) {
+        outln!(
+            "    clavicle {} to {} mm, {:.0} mm tracked{}",
+            mm(*a),
+            mm(*b),
+            f.clavicle_length_mm(),
+            if f.clavicle_cut {
+                " (its lateral end leaves the scan)"
+            } else {
+                ""
+            }
+        )?;
+    }
+    if let (Some(a), Some(b)) = (f.first_rib.first(), f.first_rib.last()) {
+        outln!("    first rib {} to {} mm", mm(*a), mm(*b))?;
+    }
+    outln!("    lung apex {} mm", mm(f.lung_apex))?;
+    for (name, tube) in [("vein", &v.vein), ("artery", &v.artery)] {
+        if let (Some(a), Some(b)) = (tube.first(), tube.last()) {
+            outln!(
+                "    {name} {} to {} mm, {:.1} mm across",
+                mm(a.0),
+                mm(b.0),
+                2.0 * a.1
+            )?;
+        }
+    }
+    outln!(
+        "    clear of bone by {:.1} mm (vein) and {:.1} mm (artery), of lung by {:.1} and {:.1} mm \
+         (to voxel centres); artery-vein gap {:.1} mm; the needle meets the vein {:.1} mm from \
+         the insertion site",
+        c.vein_bone_mm,
+        c.artery_bone_mm,
+        c.vein_lung_mm,
+        c.artery_lung_mm,
+        c.artery_vein_gap_mm,
+        c.needle_to_vein_mm
+    )?;
+    Ok(())
+}
+
+/// What `--vessels auto` found, as JSON (mm).
+fn vessels_json(v: &CtVessels) -> serde_json::Value {
+    let f = &v.found;
+    let c = &v.clearances;
+    let points =
+        |ps: &[clem_geom::DVec3]| -> Vec<[f64; 3]> { ps.iter().map(|p| p.to_array()).collect() };
+    let axis = |t: &[(clem_geom::DVec3, f64)]| -> Vec<[f64; 3]> {
+        t.iter().map(|k| k.0.to_array()).collect()
+    };
+    serde_json::json!({
+        "side": v.side.name(),
+        "midline_x_mm": f.midline_x_mm,
+        "manubrium_top": f.manubrium_top.to_array(),
+        "clavicle": points(&f.clavicle),
+        "clavicle_length_mm": f.clavicle_length_mm(),
+        "clavicle_cut": f.clavicle_cut,
+        "first_rib": points(&f.first_rib),
+        "lung_apex": f.lung_apex.to_array(),
+        "vein_axis": axis(&v.vein),
+        "vein_diameter_mm": v.vein.first().map(|k| 2.0 * k.1),
+        "artery_axis": axis(&v.artery),
+        "artery_diameter_mm": v.artery.first().map(|k| 2.0 * k.1),
+        "clearance_mm": {
+            "vein_bone": c.vein_bone_mm,
+            "vein_lung": c.vein_lung_mm,
+            "artery_bone": c.artery_bone_mm,
+            "artery_lung": c.artery_lung_mm,
+            "artery_vein_gap": c.artery_vein_gap_mm,
+        },
+        "needle_to_vein_mm": c.needle_to_vein_mm,
+    })
 }
 
 /// The landmarks that lie on the skin (the rest lie inside the body).

@@ -10,7 +10,7 @@ use crate::panels::{self, ModelChoice, PanelAction, PanelState, Readout, TissueT
 use crate::recording::{RecordsOptions, WindowRecords};
 use crate::replay::{PathMarkers, REPLAY_SKIN_OPACITY, Replay, ReplaySource, read_replay_log};
 use crate::status::{DeviceMonitor, DeviceStatus};
-use crate::ultrasound_view::UltrasoundView;
+use crate::ultrasound_view::{Probe, UltrasoundView};
 use crate::view3d::{
     SceneMeshes, ViewTexture, add_scene, apply_frame, apply_materials, frame_desc, home_camera,
     pick_ray,
@@ -363,6 +363,8 @@ struct Trainer {
     replay: Option<Replay>,
     /// The replayed needle's path.
     path_markers: PathMarkers,
+    /// The probe as last kept in the session log.
+    logged_probe: Option<Probe>,
 }
 
 impl Trainer {
@@ -481,6 +483,7 @@ impl Trainer {
             quality,
             replay: None,
             path_markers,
+            logged_probe: None,
         };
         if let Some(source) = &options.replay {
             let log = read_replay_log(&source.log, trainer.live.config())?;
@@ -513,7 +516,7 @@ impl Trainer {
             ),
             false,
         ));
-        self.replay = Some(Replay::new(label, saved));
+        self.replay = Some(Replay::new(label, saved, log.probes.clone()));
         self.last_outcome = None;
         self.after_restart();
         Ok(())
@@ -535,6 +538,19 @@ impl Trainer {
         self.live.restart(&self.prepared.scene, Some(device))?;
         self.after_restart();
         Ok(())
+    }
+
+    /// Keeps the probe's placement in the session log when it changed (not in a replay).
+    fn log_probe(&mut self, t_s: f64) {
+        let Some(probe) = self.ultrasound.probe else {
+            return;
+        };
+        if self.replay.is_some() || self.logged_probe.is_some_and(|p| !probe.differs_from(&p)) {
+            return;
+        }
+        if self.live.log_probe(probe.placement(t_s)) {
+            self.logged_probe = Some(probe);
+        }
     }
 
     /// Replays the recorded procedure `id` whose session log the records thread sent.
@@ -624,6 +640,8 @@ impl Trainer {
 
     /// The panel and the monitor after the live session started a new attempt.
     fn after_restart(&mut self) {
+        // The new attempt's log starts without the probe: it is kept again at the next frame.
+        self.logged_probe = None;
         let mapping = self.live.mapping().describe();
         self.panel.model.mapping = mapping.clone();
         self.panel.applied.mapping = mapping;
@@ -788,6 +806,9 @@ impl Trainer {
         }
         if let Some(replay) = &mut self.replay {
             replay.track(&snapshot);
+            if let Some(p) = replay.probe_at(snapshot.time_s) {
+                self.ultrasound.probe = Some(Probe::from_placement(p));
+            }
             if let Err(e) = self.path_markers.show(&mut self.renderer, replay.path()) {
                 self.error = Some(format!("{e:#}"));
             }
@@ -809,6 +830,7 @@ impl Trainer {
                     ui.colored_label(egui::Color32::from_rgb(230, 80, 60), e);
                 }
             });
+        self.log_probe(snapshot.time_s);
         self.ultrasound.update(ui.ctx(), &snapshot);
         if self.ultrasound.active || self.ultrasound.probe.is_some() {
             egui::Panel::right("clem_ultrasound")

@@ -2,11 +2,12 @@
 //! back through [`clem_sim::PlaybackDevice`] in the window's [`clem_sim::LiveSession`], so the
 //! skin, the needle, the force trace and the outcome are what the recorded run made; the skin
 //! see-through ([`REPLAY_SKIN_OPACITY`]) and the needle tip's path inside the body drawn as a
-//! trail of beads ([`PathMarkers`]).
+//! trail of beads ([`PathMarkers`]); the ultrasound probe, where the log kept its placements,
+//! where it was at each moment (so the docked image is the one the trainee saw).
 
 use anyhow::{Context, Result, bail};
 use clem_render::{Material, MeshHandle, Renderer};
-use clem_sim::{Log, SessionConfig, Snapshot, config_hash, read_log};
+use clem_sim::{Log, ProbePlacement, SessionConfig, Snapshot, config_hash, placement_at, read_log};
 use glam::{DMat4, DVec3};
 use std::path::{Path, PathBuf};
 
@@ -44,16 +45,25 @@ pub struct Replay {
     pub saved_opacity: f32,
     /// The needle tip's positions inside the body so far, mm.
     path: Vec<DVec3>,
+    /// The ultrasound probe's placements the log keeps, in time order.
+    pub probes: Vec<ProbePlacement>,
 }
 
 impl Replay {
-    /// A replay of `label` that returns the skin to `saved_opacity` when it ends.
-    pub fn new(label: impl Into<String>, saved_opacity: f32) -> Self {
+    /// A replay of `label` with the probe's logged `probes`, returning the skin to
+    /// `saved_opacity` when it ends.
+    pub fn new(label: impl Into<String>, saved_opacity: f32, probes: Vec<ProbePlacement>) -> Self {
         Self {
             label: label.into(),
             saved_opacity,
             path: Vec::new(),
+            probes,
         }
+    }
+
+    /// Where the probe was at session time `t_s` (`None` before its first placement).
+    pub fn probe_at(&self, t_s: f64) -> Option<&ProbePlacement> {
+        placement_at(&self.probes, t_s)
     }
 
     /// Adds the snapshot's tip to the path when the needle is in the body and has moved.
@@ -138,7 +148,7 @@ mod tests {
 
     #[test]
     fn the_path_keeps_the_inserted_tip_every_half_millimetre() {
-        let mut replay = Replay::new("procedure 1", 1.0);
+        let mut replay = Replay::new("procedure 1", 1.0, Vec::new());
         let mut s = Snapshot {
             tip_mm: DVec3::ZERO,
             ..Snapshot::default()

@@ -21,7 +21,7 @@
 
 use anyhow::{Context, Result};
 use clem_anatomy::Scene;
-use clem_sim::Snapshot;
+use clem_sim::{ProbePlacement, ProbePlane, Snapshot};
 use clem_ultrasound::bmode::ELEVATION_SIGMA_MM;
 use clem_ultrasound::{FrameRequest, Imaging, NeedleState, PlaneKind, ProbePose, UltrasoundScene};
 use crossbeam_channel::{Receiver, Sender};
@@ -99,6 +99,46 @@ impl Probe {
             PlaneKind::Long => PlaneKind::Needle,
             PlaneKind::Needle => PlaneKind::Short,
         };
+    }
+}
+
+impl Probe {
+    /// The probe as the session log keeps it, placed at session time `t_s`.
+    pub fn placement(&self, t_s: f64) -> ProbePlacement {
+        ProbePlacement {
+            t_s,
+            at_mm: self.point_mm,
+            plane: match self.plane {
+                PlaneKind::Short => ProbePlane::Short,
+                PlaneKind::Long => ProbePlane::Long,
+                PlaneKind::Needle => ProbePlane::Needle,
+            },
+            press_mm: self.press_mm,
+            tilt_rad: self.tilt_rad,
+        }
+    }
+
+    /// The probe a logged placement describes (a replay's).
+    pub fn from_placement(p: &ProbePlacement) -> Self {
+        Self {
+            point_mm: p.at_mm,
+            tilt_rad: p.tilt_rad.clamp(-MAX_TILT_RAD, MAX_TILT_RAD),
+            press_mm: p.press_mm.clamp(0.0, MAX_PRESS_MM),
+            plane: match p.plane {
+                ProbePlane::Short => PlaneKind::Short,
+                ProbePlane::Long => PlaneKind::Long,
+                ProbePlane::Needle => PlaneKind::Needle,
+            },
+        }
+    }
+
+    /// Whether `other` images differently enough to be logged as a new placement (moved 0.5 mm
+    /// or more, pressed 0.2 mm or more, tilted 1° or more, another plane).
+    pub fn differs_from(&self, other: &Self) -> bool {
+        self.plane != other.plane
+            || self.point_mm.distance(other.point_mm) >= 0.5
+            || (self.press_mm - other.press_mm).abs() >= 0.2
+            || (self.tilt_rad - other.tilt_rad).abs() >= 1f64.to_radians()
     }
 }
 
@@ -419,4 +459,28 @@ fn render(us: &UltrasoundScene, ask: &Ask) -> Made {
         })
         .map_err(|e| format!("{e}"))?;
     Ok((frame, pose, t.elapsed().as_secs_f64() * 1e3))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_probe_survives_the_session_log_and_small_moves_are_not_logged() {
+        let mut probe = Probe::at(DVec3::new(-60.0, -20.0, 5.0));
+        probe.next_plane();
+        probe.press_from(0.0, 40.0);
+        probe.tilt_by(2.0);
+        let back = Probe::from_placement(&probe.placement(3.5));
+        assert_eq!(back, probe);
+        assert_eq!(probe.placement(3.5).plane, ProbePlane::Long);
+        let mut nudged = probe;
+        nudged.point_mm.x += 0.2;
+        assert!(!nudged.differs_from(&probe));
+        nudged.point_mm.x += 0.4;
+        assert!(nudged.differs_from(&probe));
+        let mut replaned = probe;
+        replaned.next_plane();
+        assert!(replaned.differs_from(&probe));
+    }
 }

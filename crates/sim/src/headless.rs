@@ -6,6 +6,7 @@ use crate::SimError;
 use crate::live::{LiveClock, LiveEnd, LiveOptions, LiveSession, LogTarget};
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
+use crate::probe::ProbePlacement;
 use crate::record::{Log, config_hash};
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
@@ -102,7 +103,7 @@ pub fn run_headless(
     config: SessionConfig,
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
-    let (device, duration_s) = scripted_device(scene, script, options, VirtualClock::Real)?;
+    let (device, duration_s, probes) = scripted_device(scene, script, options, VirtualClock::Real)?;
     let run = RunLength {
         until_s: duration_s + 0.5,
         stop_at_outcome: true,
@@ -114,6 +115,7 @@ pub fn run_headless(
         options,
         run,
         LiveClock::RealTime,
+        &probes,
     )
 }
 
@@ -124,10 +126,11 @@ pub(crate) fn scripted_device(
     script: &Script,
     options: &HeadlessOptions,
     clock: VirtualClock,
-) -> Result<(VirtualDevice, f64), SimError> {
+) -> Result<(VirtualDevice, f64, Vec<ProbePlacement>), SimError> {
     let trajectory = script.plan(scene)?;
     trajectory.check_duration(options.max_duration_s)?;
     let duration_s = trajectory.duration_s();
+    let probes = trajectory.probes().to_vec();
     let device = VirtualDevice::scripted_poses(
         VirtualDeviceConfig {
             initial_position_mm: trajectory.start_mm(),
@@ -136,7 +139,7 @@ pub(crate) fn scripted_device(
         },
         move |t| trajectory.at(t),
     );
-    Ok((device, duration_s))
+    Ok((device, duration_s, probes))
 }
 
 /// Runs the session on `scene` for `duration_s` with `device` (in the scene frame) moved by
@@ -166,12 +169,14 @@ pub fn run_driven<D: HapticDevice + 'static>(
         options,
         run,
         LiveClock::RealTime,
+        &[],
     )
 }
 
 /// The servo on `device` with the session as its field ([`LiveSession`], on `clock`), and
 /// this thread as the frame loop (the skin deformed at `frame_hz`, of real or simulated time),
-/// for at most `until_s` or, with `stop_at_outcome`, until `linger_s` after the outcome.
+/// for at most `until_s` or, with `stop_at_outcome`, until `linger_s` after the outcome. The
+/// probe's `probes` go into the log as their times pass.
 pub(crate) fn run_device(
     scene: &Scene,
     device: Box<dyn HapticDevice>,
@@ -179,6 +184,7 @@ pub(crate) fn run_device(
     options: &HeadlessOptions,
     run: RunLength,
     clock: LiveClock,
+    probes: &[ProbePlacement],
 ) -> Result<RunResult, SimError> {
     let log = options.log.as_ref().map(|path| LogTarget {
         path: path.clone(),
@@ -197,6 +203,7 @@ pub(crate) fn run_device(
     let start = Instant::now();
     let mut next_frame_s = 0.0;
     let mut finished_at = None;
+    let mut next_probe = 0;
     while live.is_running() {
         live.advance_to(next_frame_s);
         live.drain_ticks(|state, row| watch.observe(state, row));
@@ -213,6 +220,12 @@ pub(crate) fn run_device(
         let now_s = live
             .simulated_time_s()
             .unwrap_or_else(|| start.elapsed().as_secs_f64());
+        while let Some(p) = probes.get(next_probe)
+            && p.t_s <= now_s
+        {
+            live.log_probe(*p);
+            next_probe += 1;
+        }
         if run.stop_at_outcome && snapshot.metrics.finished() && finished_at.is_none() {
             finished_at = Some(now_s);
         }

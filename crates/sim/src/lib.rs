@@ -28,6 +28,7 @@ pub mod metrics;
 pub mod needle;
 pub mod palpation;
 pub mod playback;
+pub mod probe;
 pub mod record;
 pub mod script;
 pub mod session;
@@ -43,6 +44,7 @@ pub use live::{LiveClock, LiveEnd, LiveFrame, LiveOptions, LiveSession, LogTarge
 pub use mapping::HapticMapping;
 pub use metrics::{Metrics, Outcome};
 pub use playback::PlaybackDevice;
+pub use probe::{ProbePlacement, ProbePlane, placement_at};
 pub use record::{Header, Log, Recorder, config_hash, config_json, read_log};
 pub use script::{Script, Trajectory};
 pub use session::{Session, SessionConfig, SkinMechanics, Snapshot, ToolMaterial, ToolMode};

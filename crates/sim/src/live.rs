@@ -16,6 +16,7 @@ use crate::field::{SessionField, SessionView, session_field};
 use crate::layers::TissueIndex;
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
+use crate::probe::ProbePlacement;
 use crate::record::{Header, Record, Recorder};
 use crate::session::{Session, SessionConfig, SkinMechanics, Snapshot};
 use crate::skin_view::SkinView;
@@ -501,6 +502,15 @@ impl LiveSession {
         self.tracer = tracer;
         self.drive = Some(self.spawn(device, field)?);
         Ok(())
+    }
+
+    /// Keeps `placement` of the ultrasound probe in the session log being written (if one
+    /// is), among the servo's records. Returns whether it was kept: `false` without a log, or
+    /// when the record channel is full (the servo's own records come first).
+    pub fn log_probe(&self, placement: ProbePlacement) -> bool {
+        self.recording
+            .as_ref()
+            .is_some_and(|r| r.records.try_send(Record::Probe(placement)).is_ok())
     }
 
     /// Writes the next attempt's session log (the one the next [`Self::restart`] or

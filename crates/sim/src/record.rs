@@ -21,6 +21,7 @@
 
 use crate::SimError;
 use crate::needle::NeedleEvent;
+use crate::probe::{ProbePlacement, ProbePlane};
 use crate::session::SessionConfig;
 use clem_geom::DVec3;
 use clem_haptics::ToolState;
@@ -124,6 +125,8 @@ pub enum Record {
         /// The first tick run after the restart.
         n: u64,
     },
+    /// The ultrasound probe was placed (sent from the frame side, not the servo).
+    Probe(ProbePlacement),
 }
 
 #[derive(Serialize, Deserialize)]
@@ -148,6 +151,13 @@ enum Line {
     },
     Restart {
         n: u64,
+    },
+    Probe {
+        t: f64,
+        at: [f64; 3],
+        plane: ProbePlane,
+        press: f64,
+        tilt: f64,
     },
     Summary(serde_json::Value),
 }
@@ -282,6 +292,13 @@ fn write_loop(
                     },
                     Record::Aborted { n } => Line::Aborted { n },
                     Record::ContactRestart { n } => Line::Restart { n },
+                    Record::Probe(p) => Line::Probe {
+                        t: p.t_s,
+                        at: p.at_mm.to_array(),
+                        plane: p.plane,
+                        press: p.press_mm,
+                        tilt: p.tilt_rad,
+                    },
                 };
                 write_line(out, &line)?;
                 lines += 1;
@@ -323,6 +340,8 @@ pub struct Log {
     pub truncated: bool,
     /// Missing tick numbers (records the recorder could not keep up with).
     pub gaps: u64,
+    /// The ultrasound probe's placements, in time order.
+    pub probes: Vec<ProbePlacement>,
 }
 
 /// Reads a log written by [`Recorder`]; a torn last line is skipped (and reported), a
@@ -353,6 +372,7 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
         contact_restarts: Vec::new(),
         truncated: false,
         gaps: 0,
+        probes: Vec::new(),
     };
     let mut last_n = 0u64;
     let count = lines.len();
@@ -401,6 +421,19 @@ pub fn read_log(path: &Path) -> Result<Log, SimError> {
             Line::Event { t, event } => log.events.push((t, event)),
             Line::Aborted { n } => log.aborted_at = Some(n),
             Line::Restart { n } => log.contact_restarts.push(n),
+            Line::Probe {
+                t,
+                at,
+                plane,
+                press,
+                tilt,
+            } => log.probes.push(ProbePlacement {
+                t_s: t,
+                at_mm: DVec3::from_array(at),
+                plane,
+                press_mm: press,
+                tilt_rad: tilt,
+            }),
             Line::Summary(s) => log.summary = Some(s),
         }
     }

@@ -2,7 +2,7 @@
 //!
 //! ```toml
 //! [[step]]
-//! action = "insert"              # "insert" | "withdraw" | "palpate" | "hold"
+//! action = "insert"              # "insert" | "withdraw" | "palpate" | "hold" | "probe"
 //! entry = "insertion_site"       # a landmark name, or [x, y, z] in mm
 //! entry_offset_mm = [0, 0, 0]    # optional
 //! aim = "vein_target"            # a landmark name, or [x, y, z]; the needle axis runs entry -> aim
@@ -19,12 +19,18 @@
 //!   there, presses `depth_mm` (default 8 mm) into the skin at `speed_mm_s`, and lifts back.
 //! - `hold`: the tool stays where the previous step left it for `duration_s` (a needle held
 //!   in the tissue, to feel it held).
+//! - `probe`: the ultrasound probe (the other hand) is put on the skin at `entry`, imaging
+//!   `plane` (`"short"`, the default, `"long"` or `"needle"`), pressed `press_mm` (default 0,
+//!   at most [`MAX_PROBE_PRESS_MM`]); it stays there until the next `probe` step. It takes no
+//!   time and the needle does not move; the session log keeps the placement, so that a replay
+//!   shows the images.
 //!
 //! Moves between steps (to each step's start) go at [`TRAVEL_MM_S`]. Every step ends with a
 //! [`DWELL_S`] pause.
 
 use crate::SimError;
 use crate::needle::{NEEDLE_AXIS, orientation_for};
+use crate::probe::{ProbePlacement, ProbePlane};
 use clem_anatomy::Scene;
 use clem_geom::{DVec3, RayCaster};
 use clem_haptics::{BUTTON_2, VirtualTarget};
@@ -47,6 +53,9 @@ pub const MAX_DEPTH_MM: f64 = 150.0;
 pub const MAX_COORDINATE_MM: f64 = 1e6;
 /// How far from the skin an insertion's or a palpation's entry may be, mm.
 pub const MAX_ENTRY_FROM_SKIN_MM: f64 = 50.0;
+/// The deepest the probe may be pressed into the skin, mm (chosen: past 20 mm the press no
+/// longer stands for a hand-held probe; issue 13's test presses 8 mm).
+pub const MAX_PROBE_PRESS_MM: f64 = 20.0;
 /// The longest run a plan may last unless the caller allows more
 /// ([`Trajectory::check_duration`], `clem sim --max-duration-s`), s.
 pub const MAX_DURATION_S: f64 = 3600.0;
@@ -73,6 +82,8 @@ pub enum Action {
     Palpate,
     /// Keep the tool where it is for `duration_s`.
     Hold,
+    /// Put the ultrasound probe on the skin at `entry`.
+    Probe,
 }
 
 /// One `[[step]]`.
@@ -102,6 +113,12 @@ pub struct Step {
     /// How long a `hold` lasts, s.
     #[serde(default)]
     pub duration_s: Option<f64>,
+    /// A `probe`'s image plane: short, long or needle (default short).
+    #[serde(default)]
+    pub plane: Option<String>,
+    /// How far a `probe` is pressed into the skin, mm (default 0).
+    #[serde(default)]
+    pub press_mm: Option<f64>,
 }
 
 impl Step {
@@ -218,11 +235,32 @@ impl Script {
             let n = i + 1;
             s.check_numbers()
                 .map_err(|e| SimError::Script(format!("step {n}: {e}")))?;
-            let needs_entry = matches!(s.action, Action::Insert | Action::Palpate);
+            let needs_entry = matches!(s.action, Action::Insert | Action::Palpate | Action::Probe);
             if needs_entry && s.entry.is_none() {
                 return Err(SimError::Script(format!(
                     "step {n}: {:?} needs an entry",
                     s.action
+                )));
+            }
+            if let Some(plane) = &s.plane
+                && ProbePlane::parse(plane).is_none()
+            {
+                return Err(SimError::Script(format!(
+                    "step {n}: plane '{plane}' is not short, long or needle"
+                )));
+            }
+            if let Some(d) = s.press_mm
+                && !(0.0..=MAX_PROBE_PRESS_MM).contains(&d)
+            {
+                return Err(SimError::Script(format!(
+                    "step {n}: press_mm {} is outside 0–{} mm",
+                    number(d),
+                    number(MAX_PROBE_PRESS_MM)
+                )));
+            }
+            if s.action != Action::Probe && (s.plane.is_some() || s.press_mm.is_some()) {
+                return Err(SimError::Script(format!(
+                    "step {n}: plane and press_mm belong to a probe step"
                 )));
             }
             if s.action == Action::Insert && s.aim.is_none() {
@@ -314,6 +352,22 @@ impl Script {
                 }
                 // `duration_s` is there: checked when the script was read.
                 Action::Hold => plan.hold(step.duration_s.unwrap_or(0.0)),
+                Action::Probe => {
+                    let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
+                    near_skin(entry, n)?;
+                    plan.probes.push(ProbePlacement {
+                        t_s: plan.duration_s(),
+                        at_mm: entry,
+                        // Checked when the script was read.
+                        plane: step
+                            .plane
+                            .as_deref()
+                            .and_then(ProbePlane::parse)
+                            .unwrap_or_default(),
+                        press_mm: step.press_mm.unwrap_or(0.0),
+                        tilt_rad: 0.0,
+                    });
+                }
                 Action::Palpate => {
                     let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
                     let near = near_skin(entry, n)?;
@@ -348,10 +402,12 @@ struct Segment {
     buttons: u32,
 }
 
-/// A piecewise-linear hand target over time, for [`clem_haptics::VirtualDevice`].
+/// A piecewise-linear hand target over time, for [`clem_haptics::VirtualDevice`], and where
+/// the ultrasound probe is put.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Trajectory {
     segments: Vec<Segment>,
+    probes: Vec<ProbePlacement>,
 }
 
 impl Trajectory {
@@ -435,6 +491,11 @@ impl Trajectory {
         )))
     }
 
+    /// The probe's placements, in time order.
+    pub fn probes(&self) -> &[ProbePlacement] {
+        &self.probes
+    }
+
     /// Where the trajectory starts, mm.
     pub fn start_mm(&self) -> DVec3 {
         self.segments.first().map_or(DVec3::ZERO, |s| s.from_mm)
@@ -496,6 +557,19 @@ mod tests {
         for (text, needle) in [
             ("", "no [[step]]"),
             ("[[step]]\naction = 'jump'", "jump"),
+            ("[[step]]\naction = 'probe'", "needs an entry"),
+            (
+                "[[step]]\naction = 'probe'\nentry = 'x'\nplane = 'oblique'",
+                "plane 'oblique' is not short, long or needle",
+            ),
+            (
+                "[[step]]\naction = 'probe'\nentry = 'x'\npress_mm = 30",
+                "press_mm 30 is outside",
+            ),
+            (
+                "[[step]]\naction = 'palpate'\nentry = 'x'\nplane = 'short'",
+                "belong to a probe step",
+            ),
             ("[[step]]\naction = 'insert'\naim = 'x'", "needs an entry"),
             ("[[step]]\naction = 'insert'\nentry = 'x'", "needs an aim"),
             (

@@ -28,7 +28,7 @@ pub fn run_simulated(
     config: SessionConfig,
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
-    let (device, duration_s) = scripted_device(
+    let (device, duration_s, probes) = scripted_device(
         scene,
         script,
         options,
@@ -47,5 +47,6 @@ pub fn run_simulated(
         options,
         run,
         LiveClock::Simulated,
+        &probes,
     )
 }

@@ -82,3 +82,54 @@ fn a_played_back_log_repeats_the_recorded_procedure() {
         );
     }
 }
+
+/// A script's `probe` steps are kept in the session log at their times, with their point,
+/// plane and press, for a replay to show the images; the needle's procedure is unchanged.
+#[test]
+fn a_scripts_probe_steps_are_kept_in_the_log() {
+    let scene = scene();
+    let dir = tempfile::tempdir().unwrap();
+    let insert = std::fs::read_to_string("../../examples/infraclavicular.toml").unwrap();
+    let with_probe = format!(
+        "[[step]]\naction = \"probe\"\nentry = \"insertion_site\"\nentry_offset_mm = [-15, 0, 5]\n\
+         plane = \"short\"\npress_mm = 4\n\n{insert}\n[[step]]\naction = \"probe\"\n\
+         entry = \"insertion_site\"\nplane = \"needle\"\n"
+    );
+    let run = |text: &str, name: &str| {
+        let path = dir.path().join(name);
+        let options = HeadlessOptions {
+            log: Some(path.clone()),
+            ..HeadlessOptions::default()
+        };
+        let script = Script::parse(text).unwrap();
+        let metrics = run_simulated(&scene, &script, SessionConfig::shipped().unwrap(), &options)
+            .unwrap()
+            .metrics;
+        (metrics, read_log(&path).unwrap())
+    };
+    let (plain, plain_log) = run(&insert, "plain.jsonl");
+    let (probed, log) = run(&with_probe, "probe.jsonl");
+    assert!(plain_log.probes.is_empty());
+    assert_eq!(probed.to_json()["outcome"], plain.to_json()["outcome"]);
+    let site = scene
+        .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
+        .unwrap();
+    assert!(!log.probes.is_empty(), "no probe line in the log");
+    let first = log.probes[0];
+    assert!(first.t_s < 0.05, "placed at {} s", first.t_s);
+    assert!(
+        first
+            .at_mm
+            .distance(site + clem_geom::DVec3::new(-15.0, 0.0, 5.0))
+            < 1e-9
+    );
+    assert_eq!(first.plane, clem_sim::ProbePlane::Short);
+    assert!((first.press_mm - 4.0).abs() < 1e-12);
+    // The second placement comes after the insertion; the run may end at its outcome first.
+    if let Some(second) = log.probes.get(1) {
+        assert_eq!(second.plane, clem_sim::ProbePlane::Needle);
+        assert!(second.t_s > first.t_s);
+    }
+    let shown = clem_sim::placement_at(&log.probes, 1.0).unwrap();
+    assert_eq!(shown.plane, clem_sim::ProbePlane::Short);
+}

@@ -1,7 +1,7 @@
 //! The trainer's per-frame CPU cost without a window, for `clem bench`: the same runtime and
 //! per-frame path as the window — a [`LiveSession`] whose servo runs the session on a virtual
 //! device, its frame (the skin deformed for the snapshot's contact, the moved vertices), the
-//! upload of the moved vertices with their normals (`view3d::SkinUploader` on an offscreen
+//! upload of the moved vertices with their normals (`clem_render::SkinUploader` on an offscreen
 //! renderer), and a headless egui pass of the side panel (layout and tessellation) — over a
 //! synthetic palpation that moves around the insertion site.
 
@@ -102,7 +102,7 @@ pub struct FrameCost {
     pub moved_vertices_mean: f64,
     /// Deforming the skin ([`clem_sim::SkinView::update`]).
     pub deform: Quantiles,
-    /// Finding the moved vertices, their normals and upload ([`crate::view3d::SkinUploader`]),
+    /// Finding the moved vertices, their normals and upload ([`clem_render::SkinUploader`]),
     /// with the tools' placement.
     pub upload: Quantiles,
     /// The headless egui pass of the side panel (layout + tessellation).

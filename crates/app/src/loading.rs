@@ -2,13 +2,13 @@
 //! a scene folder, or a CT; then what the frame loop needs from it (the skin's deformer, ray
 //! caster and normal incidence). The window shows the steps as they come.
 
-use crate::view3d::SkinUploader;
 use anyhow::{Context, Result};
 use clem_anatomy::{
     Scene, SceneOptions, builtin_scene, builtin_scene_dir, default_cache_root, read_scene,
     scene::landmark, scene_from_ct,
 };
 use clem_geom::RayCaster;
+use clem_render::SkinUploader;
 use clem_sim::SessionConfig;
 use glam::DVec3;
 use std::path::{Path, PathBuf};

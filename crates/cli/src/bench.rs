@@ -614,7 +614,7 @@ fn million_triangle_scene() -> Result<clem_anatomy::Scene> {
 
 fn render_figures(scene: &clem_anatomy::Scene, f: &mut RenderFigures, quick: bool) -> Result<()> {
     use clem_render::{
-        Camera, FrameDesc, Material, OffscreenRenderer, Quality, QualityChoice, VertexNormals,
+        Camera, FrameDesc, Material, OffscreenRenderer, Quality, QualityChoice, SkinUploader,
         ViewPreset,
     };
     let (lo, hi) = scene.bounds().context("empty scene")?;
@@ -663,7 +663,8 @@ fn render_figures(scene: &clem_anatomy::Scene, f: &mut RenderFigures, quick: boo
     let (mut gpu, skin) = full.context("the full-detail renderer")?;
     if let Some((handle, tissue)) = skin {
         let mechanics = clem_sim::SkinMechanics::shipped()?;
-        let normals = VertexNormals::new(&tissue.mesh);
+        let mut uploader = SkinUploader::new(&tissue.mesh);
+        let mut moved = Vec::new();
         let mut deformer = Deformer::new(tissue.mesh.positions(), mechanics.finger.profile)?;
         let centre = (lo + hi) / 2.0;
         let caster = clem_geom::RayCaster::new(&tissue.mesh)?;
@@ -674,10 +675,9 @@ fn render_figures(scene: &clem_anatomy::Scene, f: &mut RenderFigures, quick: boo
                 continue;
             };
             let t = Instant::now();
-            deformer.apply(near.point, near.point + DVec3::Y * 5.0);
-            if let Some(range) = deformer.changed_range() {
-                gpu.update_positions(handle, &normals, deformer.positions(), range)?;
-            }
+            moved.clear();
+            moved.extend_from_slice(deformer.apply(near.point, near.point + DVec3::Y * 5.0));
+            uploader.upload(&mut gpu, handle, deformer.positions(), &moved)?;
             times.push(t.elapsed().as_secs_f64() * 1e6);
         }
         times.sort_by(f64::total_cmp);

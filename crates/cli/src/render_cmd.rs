@@ -6,8 +6,8 @@ use clap::Args;
 use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster};
 use clem_render::{
-    Camera, FrameDesc, Material, MeshHandle, OffscreenRenderer, Quality, QualityChoice, StereoMode,
-    VertexNormals, ViewPreset, save_png,
+    Camera, FrameDesc, Material, MeshHandle, OffscreenRenderer, Quality, QualityChoice,
+    SkinUploader, StereoMode, ViewPreset, save_png,
 };
 use clem_sim::SkinMechanics;
 use std::path::PathBuf;
@@ -104,9 +104,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let skin_handle = add_scene(&mut gpu, &scene, args, quality)?;
     let contact_tip = press.as_ref().map(|p| p.tip);
     if let (Some(handle), Some(press)) = (skin_handle, press) {
-        if let Some(changed) = press.changed {
-            gpu.update_positions(handle, &press.normals, &press.positions, changed)?;
-        }
+        let mut press = press;
+        press
+            .uploader
+            .upload(&mut gpu, handle, &press.positions, &press.moved)?;
         let tip_mesh = gpu.add_stylus_tip(2.0, Material::opaque([0.85, 0.85, 0.9]))?;
         gpu.set_transform(tip_mesh, glam::DMat4::from_translation(press.tip))?;
     }
@@ -150,12 +151,12 @@ pub fn run(args: &RenderArgs) -> Result<()> {
 
 /// The skin pressed by the fingertip: what to upload and where the tip is.
 struct Press {
-    /// The skin's normals' incidence.
-    normals: VertexNormals,
+    /// Uploads the moved vertices with their normals.
+    uploader: SkinUploader,
     /// The deformed skin positions, mm.
     positions: Vec<DVec3>,
     /// The vertices that moved (none when the dent is too shallow to move one).
-    changed: Option<std::ops::Range<usize>>,
+    moved: Vec<u32>,
     /// The fingertip's centre, mm.
     tip: DVec3,
 }
@@ -172,11 +173,11 @@ fn press_skin(scene: &Scene, contact: DVec3, depth_mm: f64) -> Result<Press> {
     let pressed = near.point - normal * depth_mm;
     let mechanics = SkinMechanics::shipped()?;
     let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger.profile)?;
-    deformer.apply(near.point, pressed);
+    let moved = deformer.apply(near.point, pressed).to_vec();
     Ok(Press {
-        normals: VertexNormals::new(&skin.mesh),
+        uploader: SkinUploader::new(&skin.mesh),
         positions: deformer.positions().to_vec(),
-        changed: deformer.changed_range(),
+        moved,
         tip: pressed + normal * 2.0,
     })
 }

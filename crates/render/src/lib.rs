@@ -48,6 +48,7 @@ pub mod oit;
 pub mod primitives;
 pub mod quality;
 mod renderer;
+mod skin_upload;
 pub mod stereo;
 mod targets;
 
@@ -61,6 +62,7 @@ pub use quality::{Quality, QualityChoice, is_cpu_adapter};
 pub use renderer::{
     DEFAULT_EYE_SEPARATION_MM, FrameDesc, FrameStats, OutputTexture, Renderer, RendererOptions,
 };
+pub use skin_upload::{RUN_GAP, SkinUploader, UploadStats};
 pub use stereo::{Eye, EyeView, StereoMode, StereoRig};
 
 /// Re-exported so that callers name the same wgpu and image versions.

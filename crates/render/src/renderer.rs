@@ -4,7 +4,6 @@ use crate::RenderError;
 use crate::camera::Camera;
 use crate::material::Material;
 use crate::mesh::{self, GpuMesh, MeshHandle, OBJECT_FLOATS, VERTEX_STRIDE};
-use crate::normals::VertexNormals;
 use crate::oit;
 use crate::primitives;
 use crate::stereo::{Eye, EyeView, StereoMode, StereoRig};
@@ -652,31 +651,6 @@ impl Renderer {
             (b, None) | (None, b) => b,
         };
         Ok(())
-    }
-
-    /// Recomputes the normals of the vertices around a changed range and uploads that range:
-    /// `all_positions` holds every vertex of the mesh (already moved), `changed` the moved ones.
-    /// Returns the range uploaded (the changed vertices and their one-ring neighbours).
-    pub fn update_positions(
-        &mut self,
-        h: MeshHandle,
-        normals: &VertexNormals,
-        all_positions: &[DVec3],
-        changed: std::ops::Range<usize>,
-    ) -> Result<std::ops::Range<usize>, RenderError> {
-        let count = self.vertex_count(h)?;
-        if all_positions.len() != count || normals.vertex_count() != count {
-            return Err(RenderError::BadVertices(format!(
-                "mesh has {count} vertices, positions {} and normal incidence {}",
-                all_positions.len(),
-                normals.vertex_count()
-            )));
-        }
-        let range = normals.affected_range(changed);
-        let mut n = Vec::with_capacity(range.len());
-        normals.normals_in_range(all_positions, range.clone(), &mut n);
-        self.update_vertices(h, range.start, &all_positions[range.clone()], &n)?;
-        Ok(range)
     }
 
     fn write_object(&self, h: MeshHandle) -> Result<(), RenderError> {

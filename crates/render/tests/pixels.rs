@@ -7,7 +7,7 @@ use clem_geom::TriMesh;
 use clem_render::primitives::{needle_transform, sphere_mesh};
 use clem_render::{
     Camera, Eye, FrameDesc, HeadlessGpu, Material, OffscreenRenderer, RenderError, RendererOptions,
-    VertexNormals, headless_gpu, wgpu,
+    SkinUploader, headless_gpu, wgpu,
 };
 use common::*;
 use glam::{DMat4, DVec3};
@@ -156,7 +156,7 @@ fn patch() -> (TriMesh, usize) {
 }
 
 #[test]
-fn updating_a_vertex_range_changes_pixels_only_near_it() {
+fn uploading_moved_vertices_changes_pixels_only_near_them() {
     let mut r = renderer();
     let (mesh, nx) = patch();
     let h = r.add_mesh(&mesh, Material::opaque(SKIN)).unwrap();
@@ -168,12 +168,24 @@ fn updating_a_vertex_range_changes_pixels_only_near_it() {
     for q in &mut p[changed.clone()] {
         q.y -= 6.0;
     }
-    let vn = VertexNormals::new(&mesh);
-    let uploaded = r.update_positions(h, &vn, &p, changed.clone()).unwrap();
-    assert!(uploaded.start < changed.start && uploaded.end > changed.end);
+    let moved: Vec<u32> = changed.clone().map(|i| i as u32).collect();
+    let mut uploader = SkinUploader::new(&mesh);
+    let stats = uploader.upload(&mut r, h, &p, &moved).unwrap();
+    // The moved vertices and their one-ring (the rows above and below, the ends beside).
+    let uploaded = stats.span.clone();
     assert!(
-        uploaded.len() < 3 * nx,
-        "uploads only the rows around: {uploaded:?}"
+        uploaded.start < changed.start && uploaded.end > changed.end,
+        "{stats:?}"
+    );
+    assert!(
+        stats.vertices < 3 * nx && stats.runs <= 3,
+        "uploads only the rows around: {stats:?}"
+    );
+    let again = uploader.upload(&mut r, h, &p, &[]).unwrap();
+    assert_eq!(again.vertices, 0, "nothing moved, nothing uploaded");
+    assert!(
+        uploader.upload(&mut r, h, &p[1..], &moved).is_err(),
+        "wrong vertex count refused"
     );
     let after = r.render_image(&desc).unwrap();
     eprintln!("{}", keep(&after, "update_vertices").display());

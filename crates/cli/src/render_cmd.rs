@@ -169,7 +169,7 @@ fn press_skin(scene: &Scene, contact: DVec3, depth_mm: f64) -> Result<Press> {
     let near = caster
         .nearest_point(contact, 100.0)
         .with_context(|| format!("--contact {contact}: no skin within 100 mm"))?;
-    let normal = skin.mesh.triangle_normal(near.triangle);
+    let normal = near.normal;
     let pressed = near.point - normal * depth_mm;
     let mechanics = SkinMechanics::shipped()?;
     let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger.profile)?;

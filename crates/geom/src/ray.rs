@@ -21,6 +21,9 @@ pub struct RayHit {
     pub triangle: u32,
     /// Barycentric coordinates of the hit in that triangle, in the order of its corners (sum 1).
     pub barycentric: [f64; 3],
+    /// That triangle's unit normal by its winding (as [`TriMesh::triangle_normal`]; zero for a
+    /// degenerate triangle), whichever side the ray came from.
+    pub normal: DVec3,
 }
 
 /// Crossings closer than this along a ray (mm) are one crossing of a shared edge or vertex.
@@ -37,6 +40,9 @@ pub struct SurfacePoint {
     pub triangle: u32,
     /// Barycentric coordinates in that triangle, in the order of its corners (sum 1).
     pub barycentric: [f64; 3],
+    /// That triangle's unit normal by its winding (as [`TriMesh::triangle_normal`]; zero for a
+    /// degenerate triangle).
+    pub normal: DVec3,
 }
 
 /// Ray casts and nearest-point queries against one mesh, built once (a BVH over its
@@ -91,6 +97,7 @@ impl RayCaster {
             point,
             triangle,
             barycentric: self.barycentric(triangle, point),
+            normal: self.normal(triangle),
         })
     }
 
@@ -154,7 +161,16 @@ impl RayCaster {
             distance_mm,
             triangle,
             barycentric: self.barycentric(triangle, proj.point),
+            normal: self.normal(triangle),
         })
+    }
+
+    /// The unit normal of triangle `t` by its winding (zero when degenerate).
+    fn normal(&self, t: u32) -> DVec3 {
+        let [i, j, k] = self.shape.indices()[t as usize];
+        let v = self.shape.vertices();
+        let (a, b, c) = (v[i as usize], v[j as usize], v[k as usize]);
+        (b - a).cross(c - a).normalize_or_zero()
     }
 
     /// Barycentric coordinates of `p` (a point on or near triangle `t`) with respect to its
@@ -188,6 +204,23 @@ fn unit(dir: DVec3) -> Option<DVec3> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn hits_and_nearest_points_carry_the_outward_normal() {
+        let mesh = cube();
+        let c = RayCaster::new(&mesh).unwrap();
+        // Into the x = 10 face from outside, and out of it from inside: the same outward +x.
+        for (origin, dir) in [
+            (DVec3::new(20.0, 4.0, 6.0), DVec3::NEG_X),
+            (DVec3::new(5.0, 4.0, 6.0), DVec3::X),
+        ] {
+            let hit = c.cast(origin, dir, 100.0).unwrap();
+            assert!((hit.normal - DVec3::X).length() < 1e-12, "{hit:?}");
+            assert_eq!(hit.normal, mesh.triangle_normal(hit.triangle));
+        }
+        let near = c.nearest_point(DVec3::new(3.0, -2.0, 7.0), 10.0).unwrap();
+        assert!((near.normal - DVec3::NEG_Y).length() < 1e-12, "{near:?}");
+    }
 
     /// A closed axis-aligned box [0, 10]³ with outward triangles.
     fn cube() -> TriMesh {

@@ -63,11 +63,6 @@ impl TissueIndex {
         &self.skin_mesh
     }
 
-    /// The unit normal of skin triangle `t` (outward for a closed, outward-oriented skin).
-    pub fn skin_normal(&self, t: u32) -> DVec3 {
-        self.skin_mesh.triangle_normal(t)
-    }
-
     /// The distance from `point` to the nearest surface of a tissue of `role`, mm, if one lies
     /// within `max_mm`.
     pub fn nearest_distance_mm(&self, role: TissueRole, point: DVec3, max_mm: f64) -> Option<f64> {

@@ -258,7 +258,7 @@ impl Needle {
         let Some(hit) = index.skin_crossing(back, tip_mm) else {
             return NeedleOutput::default();
         };
-        let normal = index.skin_normal(hit.triangle);
+        let normal = hit.normal;
         // Only a needle going into the skin (against its outward normal) touches it.
         if normal.dot(direction) >= 0.0 {
             return NeedleOutput::default();

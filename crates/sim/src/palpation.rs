@@ -78,7 +78,7 @@ impl Palpation {
                 ..PalpationOutput::default()
             };
         };
-        let normal = index.skin_normal(near.triangle);
+        let normal = near.normal;
         let Some(plane) = ContactPlane::new(near.point, normal) else {
             return PalpationOutput::default();
         };
@@ -111,12 +111,7 @@ impl Palpation {
 /// [`BONE_SEARCH_MM`] under it.
 pub fn bone_layer_depth_mm(index: &TissueIndex, padding_mm: f64, point_mm: DVec3) -> Option<f64> {
     let near = index.skin().nearest_point(point_mm, NEAR_MM)?;
-    layer_depth(
-        index,
-        padding_mm,
-        near.point,
-        index.skin_normal(near.triangle),
-    )
+    layer_depth(index, padding_mm, near.point, near.normal)
 }
 
 /// The stiff layer's depth under the skin point `skin_mm` of outward normal `normal`, mm.

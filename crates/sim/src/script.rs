@@ -371,12 +371,7 @@ impl Script {
                 Action::Palpate => {
                     let entry = point(&step.entry, &step.entry_offset_mm, n, "entry")?;
                     let near = near_skin(entry, n)?;
-                    let normal = scene
-                        .skin()?
-                        .mesh
-                        .triangle_normal(near.triangle)
-                        .try_normalize()
-                        .unwrap_or(-NEEDLE_AXIS);
+                    let normal = near.normal.try_normalize().unwrap_or(-NEEDLE_AXIS);
                     let q = orientation_for(-normal);
                     let above = near.point + normal * APPROACH_MM;
                     plan.travel_to(above, q, BUTTON_2);

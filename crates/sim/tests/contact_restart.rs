@@ -64,7 +64,7 @@ fn a_tenting_needle_lets_go_of_its_contact_point_through_a_pose_jump() {
     let at_entry = index.skin().nearest_point(entry, 5.0).unwrap();
     // Along the skin and square to the needle, so that a kept contact point would hold the
     // needle's depth and pull it back sideways.
-    let side = axis.cross(index.skin_normal(at_entry.triangle)).normalize() * 30.0;
+    let side = axis.cross(at_entry.normal).normalize() * 30.0;
     let elsewhere = index
         .skin()
         .nearest_point(entry + side, 20.0)

@@ -101,7 +101,7 @@ fn run(model: DeviceModel, hand: HandModel, motion: &Motion) -> (Vec<TraceRow>, 
 fn skin_at(point: DVec3) -> (DVec3, DVec3) {
     let session = Session::new(scene(), SessionConfig::shipped().unwrap()).unwrap();
     let near = session.index().skin().nearest_point(point, 40.0).unwrap();
-    (near.point, -session.index().skin_normal(near.triangle))
+    (near.point, -near.normal)
 }
 
 /// A press at `skin_mm` to 9 mm at 2 mm/s by the rig, on a Touch.

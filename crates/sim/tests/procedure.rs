@@ -216,7 +216,7 @@ fn palpation_feels_the_clavicle_as_a_stiffer_layer() {
         "{} mm off the skin",
         skin.distance_mm
     );
-    let normal = session.index().skin_normal(skin.triangle);
+    let normal = skin.normal;
     let q = orientation_for(-normal);
     let mut curve = Vec::new();
     for i in 0..=2500 {

@@ -642,7 +642,7 @@ impl UltrasoundScene {
                 crossings.push(Crossing {
                     t: h.t_mm - START_BACK_MM,
                     tissue: i,
-                    cos: t.mesh.triangle_normal(h.triangle).dot(dir).abs(),
+                    cos: h.normal.dot(dir).abs(),
                 });
             }
         }
@@ -676,7 +676,7 @@ impl UltrasoundScene {
                 let scale = d.length();
                 t.caster.crossings(o, d, reach * scale, scratch);
                 for h in scratch.iter() {
-                    let n = t.mesh.triangle_normal(h.triangle);
+                    let n = h.normal;
                     // Normals map with the transpose of the deformed-to-rest map.
                     let nd = c.linear(n).normalize_or(n);
                     crossings.push(Crossing {
@@ -691,7 +691,7 @@ impl UltrasoundScene {
                     crossings.push(Crossing {
                         t: h.t_mm - START_BACK_MM,
                         tissue: i,
-                        cos: t.mesh.triangle_normal(h.triangle).dot(dir).abs(),
+                        cos: h.normal.dot(dir).abs(),
                     });
                 }
             }

@@ -115,9 +115,7 @@ pub fn skin_point(
     let n: DVec3 = (0..3)
         .map(|k| near.barycentric[k] * normals[tri[k] as usize])
         .sum();
-    let n = n
-        .try_normalize()
-        .unwrap_or_else(|| skin_mesh.triangle_normal(near.triangle));
+    let n = n.try_normalize().unwrap_or(near.normal);
     Ok((near.point, n))
 }
 

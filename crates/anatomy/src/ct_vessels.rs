@@ -73,7 +73,7 @@
 //! pressed between the clavicle and the vein the walls come nearer than the 8 mm drawn (on
 //! POPI, arms raised, 3.0 mm at the least).
 
-use crate::patient::Side;
+use crate::patient::{Side, tube_distance};
 use crate::scene::landmark;
 use crate::segment::{SurfaceOptions, bone_mask, lung_mask, open_largest, voxels_in};
 use crate::{AnatomyError, SceneOptions, Tissue, TissueRole, body_mask};
@@ -409,19 +409,6 @@ enum Label {
     Lung,
     Vein,
     Artery,
-}
-
-/// Signed distance from a tube's wall, mm (negative inside).
-fn tube_distance(knots: &[(DVec3, f64)], p: DVec3) -> f64 {
-    knots
-        .windows(2)
-        .map(|w| {
-            let ((a, ra), (b, rb)) = (w[0], w[1]);
-            let ab = b - a;
-            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
-            (p - (a + ab * t)).length() - (ra + (rb - ra) * t)
-        })
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// Points along a tube's axis every 0.5 mm, with the radius there.

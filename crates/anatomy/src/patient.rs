@@ -245,6 +245,20 @@ impl Reach {
     }
 }
 
+/// Signed distance from the wall of the tube through `knots` (axis point, radius), mm
+/// (negative inside); the radius varies linearly between knots.
+pub(crate) fn tube_distance(knots: &[(DVec3, f64)], p: DVec3) -> f64 {
+    knots
+        .windows(2)
+        .map(|w| {
+            let ((a, ra), (b, rb)) = (w[0], w[1]);
+            let ab = b - a;
+            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
+            (p - (a + ab * t)).length() - (ra + (rb - ra) * t)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
 /// A tube: a polyline with a radius per knot.
 #[derive(Debug, Clone, Default)]
 struct Tube {
@@ -252,17 +266,9 @@ struct Tube {
 }
 
 impl Tube {
-    /// Signed distance from the tube's wall (negative inside), mm, with the axis point.
+    /// Signed distance from the tube's wall (negative inside), mm.
     fn distance(&self, p: DVec3) -> f64 {
-        self.knots
-            .windows(2)
-            .map(|w| {
-                let ((a, ra), (b, rb)) = (w[0], w[1]);
-                let ab = b - a;
-                let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
-                (p - (a + ab * t)).length() - (ra + (rb - ra) * t)
-            })
-            .fold(f64::INFINITY, f64::min)
+        tube_distance(&self.knots, p)
     }
 
     fn axis(&self) -> Vec<DVec3> {

@@ -3,22 +3,12 @@
 //! and lung masks, and every landmark is placed on the procedure side.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use clem_anatomy::ct_vessels::{CLEARANCE_MM, ct_vessels};
 use clem_anatomy::scene::landmark;
 use clem_anatomy::{SceneOptions, Side};
-use std::path::PathBuf;
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
-}
+use common::data;
 
 #[test]
 fn popi_vessels_on_both_sides_clear_of_bone_and_lung() {

@@ -2,6 +2,8 @@
 //! folder round trip and the cache, and scenes from the real CTs in `../shared/data`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use clem_anatomy::phantom::LABEL_ARTERY;
 use clem_anatomy::scene::landmark;
 use clem_anatomy::{
@@ -9,19 +11,7 @@ use clem_anatomy::{
     phantom_scene, read_scene, scene_from_ct, thorax_phantom, write_scene,
 };
 use clem_geom::{DVec3, RayCaster, Volume};
-use std::path::PathBuf;
-
-fn data(rel: &str) -> Option<PathBuf> {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../../shared/data")
-        .join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!("skipping: {} is absent", p.display());
-        None
-    }
-}
+use common::data;
 
 #[test]
 fn phantom_scene_has_every_role_and_landmark_in_place() {

@@ -805,11 +805,12 @@ impl Trainer {
             }
         }
         if let Some(replay) = &mut self.replay {
-            replay.track(&snapshot);
             if let Some(p) = replay.probe_at(snapshot.time_s) {
                 self.ultrasound.probe = Some(Probe::from_placement(p));
             }
-            if let Err(e) = self.path_markers.show(&mut self.renderer, replay.path()) {
+            if replay.track(&snapshot)
+                && let Err(e) = self.path_markers.show(&mut self.renderer, replay.path())
+            {
                 self.error = Some(format!("{e:#}"));
             }
         }

@@ -66,18 +66,19 @@ impl Replay {
         placement_at(&self.probes, t_s)
     }
 
-    /// Adds the snapshot's tip to the path when the needle is in the body and has moved.
-    pub fn track(&mut self, s: &Snapshot) {
-        if !(s.inserted && s.tip_mm.is_finite()) {
-            return;
-        }
-        if self
-            .path
-            .last()
-            .is_none_or(|p| p.distance(s.tip_mm) >= PATH_STEP_MM)
-        {
+    /// Adds the snapshot's tip to the path when the needle is in the body and has moved;
+    /// returns whether the path grew (the beads then need placing again).
+    pub fn track(&mut self, s: &Snapshot) -> bool {
+        let grows = s.inserted
+            && s.tip_mm.is_finite()
+            && self
+                .path
+                .last()
+                .is_none_or(|p| p.distance(s.tip_mm) >= PATH_STEP_MM);
+        if grows {
             self.path.push(s.tip_mm);
         }
+        grows
     }
 
     /// The path so far, mm.
@@ -153,7 +154,7 @@ mod tests {
             tip_mm: DVec3::ZERO,
             ..Snapshot::default()
         };
-        replay.track(&s);
+        assert!(!replay.track(&s));
         assert!(
             replay.path().is_empty(),
             "a needle out of the body leaves no path"

@@ -108,8 +108,15 @@ fn a_scripts_probe_steps_are_kept_in_the_log() {
         (metrics, read_log(&path).unwrap())
     };
     let (plain, plain_log) = run(&insert, "plain.jsonl");
-    let (probed, log) = run(&with_probe, "probe.jsonl");
     assert!(plain_log.probes.is_empty());
+    // The placements cross from the frame side to the recorder beside the servo's records:
+    // run it several times, every run keeps them and its summary.
+    for k in 0..4 {
+        let (_, log) = run(&with_probe, &format!("probe{k}.jsonl"));
+        assert!(!log.probes.is_empty(), "run {k}: no probe line");
+        assert!(log.summary.is_some(), "run {k}: no summary");
+    }
+    let (probed, log) = run(&with_probe, "probe.jsonl");
     assert_eq!(probed.to_json()["outcome"], plain.to_json()["outcome"]);
     let site = scene
         .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)

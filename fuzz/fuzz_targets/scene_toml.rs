@@ -3,7 +3,7 @@
 //! landmarks, and reads back the same after `to_toml`.
 #![no_main]
 
-use clem_anatomy::SceneFile;
+use clem_scene::SceneFile;
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {

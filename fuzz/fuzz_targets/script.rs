@@ -3,7 +3,7 @@
 //! with finite, in-range speeds, depths and offsets; a plan is finite at every time.
 #![no_main]
 
-use clem_anatomy::{Scene, Tissue, TissueRole};
+use clem_scene::{Scene, Tissue, TissueRole};
 use clem_geom::{DVec3, TriMesh};
 use clem_sim::Script;
 use libfuzzer_sys::fuzz_target;

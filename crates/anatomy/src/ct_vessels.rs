@@ -74,10 +74,11 @@
 //! POPI, arms raised, 3.0 mm at the least).
 
 use crate::patient::{Side, tube_distance};
-use crate::scene::landmark;
 use crate::segment::{SurfaceOptions, bone_mask, lung_mask, open_largest, voxels_in};
-use crate::{AnatomyError, SceneOptions, Tissue, TissueRole, body_mask};
+use crate::{AnatomyError, SceneOptions, body_mask};
 use clem_geom::{DVec3, TriMesh, Volume};
+use clem_scene::landmark;
+use clem_scene::{Tissue, TissueRole};
 use rayon::prelude::*;
 
 /// The subclavian vein's diameter, mm: the mean of 9 ± 2 mm (Roger et al. 2017).

@@ -30,10 +30,4 @@ pub enum AnatomyError {
     /// An option is out of its documented range (the message names it and its range).
     #[error("{0}")]
     BadOption(String),
-    /// A scene (its `scene.toml` or its contents) is malformed; the message says how.
-    #[error("{0}")]
-    BadScene(String),
-    /// A scene file could not be read or written (the message names the file).
-    #[error("{0}")]
-    Io(String),
 }

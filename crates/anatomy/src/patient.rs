@@ -11,13 +11,17 @@
 //! seen edge-on from the front.
 //!
 //! **Body.** The skin is a height field y = S(x, z) (the body is everything behind it): an
-//! elliptic torso across the chest (half width 170 mm + 3 mm per BMI unit above 25, depth
+//! elliptic torso across the chest and shoulders (half width 190 mm + 3 mm per BMI unit above
+//! 25, at least 188 mm: past the acromion, the clavicle's lateral end, with the deltoid over
+//! it; the mean adult biacromial breadth is about 365 mm in women and 415 mm in men,
+//! Gordon et al., ANSUR II 2012; depth
 //! 100 mm; chosen for an adult upper chest), tilted forward below the notch (0.15 mm/mm,
 //! chosen), receding 30 mm above the clavicles into the neck base and the supraclavicular
 //! fossae (chosen), with a ridge over each clavicle (the skin follows the bone's S-curve) and
 //! the suprasternal notch a dip between the clavicular heads (4 mm, chosen). The depth below
 //! the skin is the analytic first-order distance `(y − S) / |∇(y − S)|`, the approach of the
-//! phantom's skin, so no surface has voxel terraces.
+//! phantom's skin; every tissue under it is the zero level of its region's distance built from
+//! the same analytic shapes ([`Patient::region_volumes`]), so no surface has voxel terraces.
 //!
 //! **Layers** below the skin, by depth: skin 2 mm (typical of the chest, Gray's Anatomy),
 //! subcutaneous fat rising with BMI (3 mm at BMI 18, +0.6 mm per BMI unit, ±1.5 mm; chosen:
@@ -26,7 +30,11 @@
 //! (lateral), the chest wall with ribs 1–3 (flat bands 14 × 7 mm, chosen) and the
 //! intercostal muscles between them (labelled muscle), the lung inside the cage whose pleural
 //! dome rises above the first rib behind the clavicle's medial third (2–3 cm above the
-//! clavicle, Moore's Clinically Oriented Anatomy).
+//! clavicle, Moore's Clinically Oriented Anatomy): a capsule of radius 45 mm ending at the
+//! midline, placed behind the vein so that the textbook line, continued past the vein's back
+//! wall, meets it the drawn vein-to-pleura gap further on (more where the vein would
+//! otherwise come nearer the lung), its dome as near behind the junction of the clavicle's
+//! medial and middle thirds as that allows.
 //!
 //! **Drawn from published distributions** (Roger et al. 2017, ultrasound in volunteers, as
 //! quoted in issue 12): subclavian vein depth 20 ± 6 mm (the vein's wall below the skin;
@@ -46,20 +54,32 @@
 //! the brachiocephalic trunk behind the sternoclavicular joint, the left from the aortic arch,
 //! deeper and more vertical.
 //!
+//! **The textbook line** (`textbook_lines`) is found before the lung and the artery are
+//! placed: the insertion site 1–2 cm below the clavicle at the junction of its medial and
+//! middle thirds (up to 10 mm lower and 20 mm more lateral where the vein is too deep for a
+//! flat line, as one enters further out on a deep vein), the vein target the most medial
+//! point of the vein that a straight needle from there reaches clear of bone within
+//! [`TEXTBOOK_MAX_SKIN_ANGLE_DEG`] of the skin and heading within
+//! [`TEXTBOOK_MAX_NOTCH_HEADING_DEG`] of the notch along it (Braner et al. 2007: aimed at
+//! the notch, kept flat); so the score's angle rules (docs/scoring.md) never deduct on it.
+//!
 //! **Landmarks** are placed by walking straight lines through the anatomy
-//! ([`first_reached`]): a patient where one cannot be placed, where the vein is not clear of
+//! (`first_reached`): a patient where one cannot be placed, where the vein is not clear of
 //! bone, or where a needle overshooting the vein's back wall on the textbook line would not
 //! reach the lung within [`OVERSHOOT_TO_LUNG_MM`], is rejected and redrawn from the same
-//! seed's stream; the number of redraws is reported.
+//! seed's stream; the number of redraws is reported. The artery target is a point in the
+//! artery that a straight needle reaches clear of the vein, bone and lung; the pleura target
+//! the nearest point of the lung a straight needle reaches clear of vessels and bone and
+//! goes on into for 3 mm (`PLEURA_ENTRY_MM`).
 //!
 //! **Measurements** ([`Measurements`]) are taken on the generated geometry: the skin's and
 //! vessels' surfaces, the lung's boundary and the labels, never the drawn numbers.
 //!
 //! **Known limits.** The subclavian vein is modelled just below the clavicle (the subclavius
-//! between them), not behind it, so the textbook line from the insertion site to the vein
-//! target is steep: 56–86° to the skin and 53–83° off the notch over seeds 1–60 (the
-//! technique's needle is nearly flat, passing under the clavicle); the score's angle rules
-//! therefore deduct on these paths. The manubrium and sternum are not modelled as bone; the
+//! between them), not behind its medial third, so the textbook line meets it 3–5 cm in at
+//! 32–42° to the skin (seeds 1–12), steeper than the 10–30° a needle passing under the
+//! clavicle takes in life. The lung reaches the midline (no trachea or mediastinum). The
+//! manubrium and sternum are not modelled as bone; the
 //! pectoralis minor, intercostals, scalenes and pleura are labelled muscle. The artery–vein
 //! gap is drawn but measures about 2–3 mm less than drawn where the artery's medial origin
 //! comes near the vein.
@@ -70,8 +90,8 @@ use crate::phantom::{
     LABEL_SKIN, LABEL_VEIN, nearest_on_polyline, skin_point_over,
 };
 use crate::rng::Rng;
-use crate::scene::landmark;
 use clem_geom::{DVec3, Volume};
+use clem_scene::landmark;
 use rayon::prelude::*;
 
 /// Which side the procedure is on.
@@ -156,8 +176,8 @@ pub struct Measurements {
     /// The vein's equivalent diameter (√(4A/π) of its cross-section at the vein target,
     /// perpendicular to its axis).
     pub vein_diameter_mm: f64,
-    /// Shortest distance between the vein and the lung (the vein's wall within 30 mm of the
-    /// vein target, the lung's boundary within 40 mm of it).
+    /// Shortest distance between the vein and the lung (the lung's boundary within 30 mm of
+    /// the vein target).
     pub vein_pleura_mm: f64,
     /// Shortest distance between the artery's and the vein's walls (the vein's within 30 mm of
     /// the vein target).
@@ -206,10 +226,35 @@ const NOTCH_DIP_MM: f64 = 4.0;
 const RIB_HALF_MM: [f64; 2] = [3.5, 7.0];
 /// Thickness of the pectoralis minor where it lies (lateral of x = −75), mm (chosen).
 const PECTORALIS_MINOR_MM: f64 = 8.0;
-/// The lung's ellipsoid semi-axes, mm (chosen: an adult upper lobe).
-const LUNG_SEMI_MM: [f64; 3] = [45.0, 45.0, 110.0];
+/// The lung's radius, mm: a capsule, its apex a dome of this radius (chosen: an adult upper
+/// lobe, whose apex rounds over within about 4 cm of its top, Moore's Clinically Oriented
+/// Anatomy).
+const LUNG_RADIUS_MM: f64 = 45.0;
+/// How far the lung's capsule runs down from its dome's centre, mm (past the modelled box).
+const LUNG_LENGTH_MM: f64 = 200.0;
+/// The least gap between the lung and the vein anywhere, mm (chosen).
+const LUNG_CLEAR_OF_VEIN_MM: f64 = 2.0;
+/// How near the vein target the lung's boundary is taken for the vein-to-pleura gap, mm (the
+/// gap at the puncture site, as an ultrasound probe over it sees it).
+const VEIN_PLEURA_REACH_MM: f64 = 30.0;
+/// How far medial of the insertion site the textbook line's vein target is first sought, mm
+/// (chosen: the needle meets the vein 3–4 cm in).
+const TEXTBOOK_REACH_MM: f64 = 30.0;
+/// How far the insertion site moves laterally, per step, when no flat line reaches the vein
+/// from the junction of the clavicle's thirds, mm (two steps; chosen: the needle enters
+/// further out on a deep vein, for a longer flat path).
+const INSERTION_LATERAL_STEP_MM: f64 = 10.0;
+/// The steepest textbook line to the skin, degrees: below the score's 45° rule
+/// (docs/scoring.md), the technique keeping the needle flat (Braner et al. 2007).
+pub const TEXTBOOK_MAX_SKIN_ANGLE_DEG: f64 = 42.0;
+/// How far the textbook line may head off the notch along the skin, degrees: below the
+/// score's 30° rule.
+pub const TEXTBOOK_MAX_NOTCH_HEADING_DEG: f64 = 20.0;
 /// Clearance kept around a landmark's needle path, mm (meshes are smoothed, needles wander).
 const PATH_CLEARANCE_MM: f64 = 2.0;
+/// How far the pleura target's line must go on inside the lung, mm (chosen: three voxels of
+/// the patient's 1 mm scene, more than the smoothing moves a surface).
+const PLEURA_ENTRY_MM: f64 = 3.0;
 /// Medial end of the clavicle's axis (the sternoclavicular joint), |x| mm (chosen).
 const CLAVICLE_MEDIAL_X_MM: f64 = 20.0;
 
@@ -240,8 +285,10 @@ impl Reach {
         }
     }
 
-    fn holds(&self, p: DVec3) -> bool {
-        p.cmpge(self.lo).all() && p.cmple(self.hi).all()
+    /// Whether `p` lies in the box grown by `margin` mm.
+    fn holds_within(&self, p: DVec3, margin: f64) -> bool {
+        p.cmpge(self.lo - DVec3::splat(margin)).all()
+            && p.cmple(self.hi + DVec3::splat(margin)).all()
     }
 }
 
@@ -318,6 +365,10 @@ struct Body {
     vein: Tube,
     artery: Tube,
     lung_centre: DVec3,
+    /// The insertion site on the skin, mm.
+    insertion: DVec3,
+    /// The vein target: the point of the vein's axis the textbook line aims at, mm.
+    vein_target: DVec3,
     /// Where the clavicle, the ribs, the vein and the artery lie.
     reach: [Reach; 6],
 }
@@ -399,15 +450,62 @@ impl Body {
         SKIN_MM + self.fat + self.pectoralis + PECTORALIS_MINOR_MM * smoothstep(60.0, 90.0, x.abs())
     }
 
+    /// How far `p` lies inside the lung's boundary, mm (negative outside): the capsule's
+    /// distance, the lung ending at the midline (the mediastinum between the lungs).
     fn lung_inside_mm(&self, p: DVec3) -> f64 {
-        let a = DVec3::from_array(LUNG_SEMI_MM);
-        let q = (p - self.lung_centre) / a;
-        let radius = q.length();
-        let grad = ((p - self.lung_centre) / (a * a)).length() / radius.max(1e-9);
-        if grad < 1e-12 {
-            return a.min_element();
+        let top = self.lung_centre;
+        let below = (top.z - p.z).clamp(0.0, LUNG_LENGTH_MM);
+        (LUNG_RADIUS_MM - p.distance(DVec3::new(top.x, top.y, top.z - below))).min(-p.x)
+    }
+
+    /// A point on the lung's boundary: `polar` radians from the dome's top over the dome (to
+    /// π/2), then down the side by the same arc length; `azimuth` around the vertical.
+    fn lung_surface(&self, polar: f64, azimuth: f64) -> DVec3 {
+        let around = DVec3::new(azimuth.cos(), azimuth.sin(), 0.0);
+        if polar <= std::f64::consts::FRAC_PI_2 {
+            self.lung_centre + (around * polar.sin() + DVec3::Z * polar.cos()) * LUNG_RADIUS_MM
+        } else {
+            let down = LUNG_RADIUS_MM * (polar - std::f64::consts::FRAC_PI_2);
+            self.lung_centre + around * LUNG_RADIUS_MM - DVec3::Z * down
         }
-        (1.0 - radius) / grad
+    }
+
+    /// The skin's unit inward normal over `p` (the gradient of the depth).
+    fn inward_normal(&self, p: DVec3) -> DVec3 {
+        const H: f64 = 0.25;
+        let g = |d: DVec3| (self.depth(p + d * H) - self.depth(p - d * H)) / (2.0 * H);
+        DVec3::new(g(DVec3::X), g(DVec3::Y), g(DVec3::Z)).normalize_or(DVec3::Y)
+    }
+
+    /// How far `p` lies inside structure `label` (one of [`STRUCTURES`]), mm, negative
+    /// outside (the ribs' scaled band distance times their half height, the rest exact
+    /// distances); `depth` is [`Body::depth`] at `p`. Outside a structure's reach box grown
+    /// by `margin` mm the value is only known to be below `-margin` and is returned as
+    /// `-margin.max(1)`.
+    fn structure_in(&self, label: u8, p: DVec3, depth: f64, margin: f64) -> f64 {
+        // The skeleton lies on both sides of the midline.
+        let m = DVec3::new(-p.x.abs(), p.y, p.z);
+        let far = -margin.max(1.0);
+        let [clavicle, rib1, rib2, rib3, vein, artery] = self.reach;
+        let within = |reach: Reach, q: DVec3| reach.holds_within(q, margin);
+        match label {
+            LABEL_CLAVICLE if within(clavicle, m) => {
+                self.clavicle_radius - crate::phantom::polyline_distance_to(m, &self.clavicle)
+            }
+            LABEL_FIRST_RIB => [rib1, rib2, rib3]
+                .iter()
+                .zip(&self.ribs)
+                .filter(|(reach, _)| within(**reach, m))
+                .map(|(_, rib)| (1.0 - band_distance(m, rib)) * RIB_HALF_MM[0])
+                .fold(far, f64::max),
+            // The vessels and the lung on the procedure side of x = 25 mm only.
+            LABEL_VEIN if within(vein, p) => (-self.vein.distance(p)).min(25.0 - p.x),
+            LABEL_ARTERY if within(artery, p) => (-self.artery.distance(p)).min(25.0 - p.x),
+            LABEL_LUNG => self
+                .lung_inside_mm(p)
+                .min(depth - (self.wall_depth(p.x) + 2.0 * RIB_HALF_MM[0] + 1.0)),
+            _ => far,
+        }
     }
 
     /// The label at `p` in the right-sided frame.
@@ -419,41 +517,61 @@ impl Body {
         if depth < SKIN_MM {
             return LABEL_SKIN;
         }
-        // The skeleton on both sides of the midline.
-        let m = DVec3::new(-p.x.abs(), p.y, p.z);
-        let [clavicle, rib1, rib2, rib3, vein, artery] = self.reach;
-        if clavicle.holds(m)
-            && crate::phantom::polyline_distance_to(m, &self.clavicle) <= self.clavicle_radius
-        {
-            return LABEL_CLAVICLE;
-        }
-        if [rib1, rib2, rib3]
+        if let Some(&structure) = STRUCTURES
             .iter()
-            .zip(&self.ribs)
-            .any(|(reach, rib)| reach.holds(m) && band_distance(m, rib) <= 1.0)
+            .find(|&&l| self.structure_in(l, p, depth, 0.0) >= 0.0)
         {
-            return LABEL_FIRST_RIB;
-        }
-        if p.x < 25.0 {
-            if vein.holds(p) && self.vein.distance(p) <= 0.0 {
-                return LABEL_VEIN;
-            }
-            if artery.holds(p) && self.artery.distance(p) <= 0.0 {
-                return LABEL_ARTERY;
-            }
-            if p.x < 0.0
-                && self.lung_inside_mm(p) >= 0.0
-                && depth >= self.wall_depth(p.x) + 2.0 * RIB_HALF_MM[0] + 1.0
-            {
-                return LABEL_LUNG;
-            }
+            return structure;
         }
         if depth < SKIN_MM + self.fat {
             return LABEL_FAT;
         }
         LABEL_MUSCLE
     }
+
+    /// How far `p` lies inside the region of each tissue under the skin ([`REGIONS`]), mm,
+    /// negative outside, to first order: a structure's own distance cut by the body under the
+    /// skin and by the structures before it in [`STRUCTURES`]; fat and muscle are their layers
+    /// cut by every structure. Exact to within 3 mm of a region's boundary (further out it is
+    /// only known to be outside), which is what its zero level needs.
+    fn regions_in(&self, p: DVec3) -> [f64; REGIONS.len()] {
+        const MARGIN: f64 = 3.0;
+        let depth = self.depth(p);
+        let under = depth - SKIN_MM;
+        let mut out = [0.0; REGIONS.len()];
+        let mut before = f64::NEG_INFINITY;
+        for (n, &structure) in STRUCTURES.iter().enumerate() {
+            let inside = self.structure_in(structure, p, depth, MARGIN);
+            out[n] = inside.min(under).min(-before);
+            before = before.max(inside);
+        }
+        out[STRUCTURES.len()] = under.min(SKIN_MM + self.fat - depth).min(-before);
+        out[STRUCTURES.len() + 1] = (depth - SKIN_MM - self.fat).min(-before);
+        out
+    }
 }
+
+/// The structures under the skin in the order they take a point: a point inside two is the
+/// first's.
+const STRUCTURES: [u8; 5] = [
+    LABEL_CLAVICLE,
+    LABEL_FIRST_RIB,
+    LABEL_VEIN,
+    LABEL_ARTERY,
+    LABEL_LUNG,
+];
+
+/// The tissues under the skin whose regions [`Patient::region_volumes`] gives: the structures,
+/// then fat and muscle.
+pub const REGIONS: [u8; 7] = [
+    LABEL_CLAVICLE,
+    LABEL_FIRST_RIB,
+    LABEL_VEIN,
+    LABEL_ARTERY,
+    LABEL_LUNG,
+    LABEL_FAT,
+    LABEL_MUSCLE,
+];
 
 /// Scaled distance (1 on the surface) from `p` to a flat band of [`RIB_HALF_MM`] along a
 /// polyline (the vertical offset against the half height, the horizontal one against the
@@ -504,7 +622,9 @@ fn draw(rng: &mut Rng, bmi: Option<f64>) -> PatientParams {
 fn build(params: &PatientParams, side: Side) -> Option<Body> {
     let clavicle_radius = params.clavicle_diameter_mm / 2.0;
     let mut body = Body {
-        torso_half_width: (170.0 + 3.0 * (params.bmi - 25.0)).clamp(150.0, 215.0),
+        // At least 188 mm, so the skin stays curved to the modelled box's lateral face (185 mm)
+        // and no flat shelf of body shows beside the chest.
+        torso_half_width: (190.0 + 3.0 * (params.bmi - 25.0)).clamp(188.0, 235.0),
         fat: params.fat_mm,
         pectoralis: 0.0,
         clavicle_length: params.clavicle_length_mm,
@@ -516,7 +636,10 @@ fn build(params: &PatientParams, side: Side) -> Option<Body> {
         ribs: [Vec::new(), Vec::new(), Vec::new()],
         vein: Tube::default(),
         artery: Tube::default(),
-        lung_centre: DVec3::ZERO,
+        // Nowhere until placed: nothing is lung before the lung is built.
+        lung_centre: DVec3::splat(1e6),
+        insertion: DVec3::ZERO,
+        vein_target: DVec3::ZERO,
         reach: [Reach::ALL; 6],
     };
     body.clavicle = (0..=16)
@@ -540,27 +663,20 @@ fn build(params: &PatientParams, side: Side) -> Option<Body> {
         let u = x.abs();
         let z = body.clavicle_z(u) - clavicle_radius - params.subclavius_mm - r + dz;
         let s = body.under(x, z, 0.0);
-        // Along the skin's inward normal.
-        let n = DVec3::new(
-            -(body.skin(x + 0.25, z) - body.skin(x - 0.25, z)) / 0.5,
-            1.0,
-            -(body.skin(x, z + 0.25) - body.skin(x, z - 0.25)) / 0.5,
-        )
-        .normalize();
-        (s + n * (depth + r), r)
+        (s + body.inward_normal(s) * (depth + r), r)
     };
     let d = params.vein_depth_mm;
     let l = params.clavicle_length_mm;
     let mut vein = match side {
         Side::Right => vec![
-            vein_at(-12.0, d + 18.0, r_v, -60.0),
-            vein_at(-16.0, d + 12.0, r_v, -30.0),
-            vein_at(-24.0, d + 6.0, r_v, -6.0),
+            vein_at(-12.0, d, r_v, -60.0),
+            vein_at(-16.0, d, r_v, -30.0),
+            vein_at(-24.0, d, r_v, -6.0),
         ],
         Side::Left => vec![
-            vein_at(15.0, d + 18.0, r_v, -28.0),
-            vein_at(-4.0, d + 12.0, r_v, -14.0),
-            vein_at(-24.0, d + 5.0, r_v, -4.0),
+            vein_at(15.0, d, r_v, -28.0),
+            vein_at(-4.0, d, r_v, -14.0),
+            vein_at(-24.0, d, r_v, -4.0),
         ],
     };
     for x in [-35.0, -50.0, -65.0, -80.0, -95.0] {
@@ -601,38 +717,19 @@ fn build(params: &PatientParams, side: Side) -> Option<Body> {
             .collect()
     };
     body.ribs = [rib1, wall_rib(-50.0), wall_rib(-80.0)];
-    // The lung: its dome's top `dome_above_clavicle_mm` above the clavicle's axis, behind the
-    // junction of its medial and middle thirds, moved along the line from the vein until the
-    // gap between them is the drawn one.
-    let x_dome = -(CLAVICLE_MEDIAL_X_MM + l / 4.0);
-    let top_z = body.clavicle_z(x_dome.abs()) + params.dome_above_clavicle_mm;
-    let target_c = body.vein.knots[4].0;
-    let start = DVec3::new(x_dome, target_c.y + 35.0, top_z - LUNG_SEMI_MM[2]);
-    let vein_wall = body.vein.wall_points(target_c, 50.0);
-    let gap = |centre: DVec3| -> f64 {
-        let mut b = body.clone();
-        b.lung_centre = centre;
-        vein_wall
-            .iter()
-            .map(|&p| -b.lung_inside_mm(p))
-            .fold(f64::INFINITY, f64::min)
-    };
-    let away = (start - target_c).try_normalize()?;
-    let (mut lo, mut hi) = (-60.0, 80.0);
-    if gap(start + away * lo) > params.vein_pleura_mm
-        || gap(start + away * hi) < params.vein_pleura_mm
-    {
-        return None;
-    }
-    for _ in 0..40 {
-        let mid = (lo + hi) / 2.0;
-        if gap(start + away * mid) < params.vein_pleura_mm {
-            lo = mid;
-        } else {
-            hi = mid;
-        }
-    }
-    body.lung_centre = start + away * hi;
+    // The textbook line and the lung behind it, chosen before the artery is placed (nothing
+    // is lung yet): the first candidate line whose lung can be placed.
+    let (insertion, vein_target, lung_centre) = textbook_lines(&body, params)
+        .into_iter()
+        .find_map(|(insertion, vein_target)| {
+            let mut trial = body.clone();
+            trial.insertion = insertion;
+            trial.vein_target = vein_target;
+            place_lung(&trial, params).map(|lung| (insertion, vein_target, lung))
+        })?;
+    body.insertion = insertion;
+    body.vein_target = vein_target;
+    body.lung_centre = lung_centre;
     // The artery: posterior and superior to the vein, the anterior scalene between their
     // walls; raised over the pleural dome where it would come within 2 mm of the lung.
     let r_a = params.artery_diameter_mm / 2.0;
@@ -664,9 +761,12 @@ fn build(params: &PatientParams, side: Side) -> Option<Body> {
     };
     artery.splice(0..0, origin);
     // The origin stays medial of the lung (in the mediastinum): moved towards the midline
-    // where it would come within 2 mm of it.
+    // where it would come within 2 mm of it; further out the artery arches over the pleural
+    // dome (Gray's Anatomy): moved out from the lung's axis.
     for (i, knot) in artery.iter_mut().enumerate() {
-        let step = if i < 2 { DVec3::X } else { DVec3::Z };
+        let c = body.lung_centre;
+        let out = (knot.0 - DVec3::new(c.x, c.y, knot.0.z.min(c.z))).normalize_or(DVec3::Z);
+        let step = if i < 2 { DVec3::X } else { out };
         let mut moved = 0.0;
         while -body.lung_inside_mm(knot.0) < knot.1 + 2.0 && moved < 40.0 {
             knot.0 += step;
@@ -720,67 +820,158 @@ fn first_reached(body: &Body, from: DVec3, direction: DVec3, target: u8) -> Opti
     None
 }
 
-/// The landmarks of a body in its right-sided frame, or `None` when one cannot be placed or
-/// the textbook line's overshoot misses the lung.
-fn place_landmarks(body: &Body, params: &PatientParams) -> Option<Vec<(&'static str, DVec3)>> {
-    let depth = |p: DVec3| body.depth(p);
-    // The insertion site: `insertion_below_mm` below the clavicle's lower edge at the junction
-    // of its medial and middle thirds (the infraclavicular landmark technique).
+/// The candidate textbook lines of a body without its artery and lung, in the order they
+/// are tried: the insertion site and the vein target.
+///
+/// The insertion site lies `insertion_below_mm` (then up to 10 mm further) below the
+/// clavicle's lower edge at the junction of its medial and middle thirds, and the needle,
+/// aimed at the suprasternal notch, is kept flat against the chest wall as it passes under
+/// the clavicle (the infraclavicular landmark technique, Braner et al., N Engl J Med
+/// 2007;357:e26). The vein targets are points of the subclavian vein's axis, from
+/// [`TEXTBOOK_REACH_MM`] medial of the insertion site outwards, that a straight needle
+/// reaches clear of bone, no steeper than [`TEXTBOOK_MAX_SKIN_ANGLE_DEG`] to the skin and
+/// heading within [`TEXTBOOK_MAX_NOTCH_HEADING_DEG`] of the notch along the skin.
+fn textbook_lines(body: &Body, params: &PatientParams) -> Vec<(DVec3, DVec3)> {
     let x_ins = -(CLAVICLE_MEDIAL_X_MM + params.clavicle_length_mm / 3.0);
-    let z_ins = body.clavicle_z(x_ins.abs()) - body.clavicle_radius - params.insertion_below_mm;
-    let insertion = body.under(x_ins, z_ins, 0.0);
-    // The vein target: the most medial point of the vein's axis, from 30 mm medial of the
-    // insertion site outwards, that a straight needle reaches clear of bone and the artery,
-    // and whose overshoot past the back wall reaches the lung within 30 mm.
+    let notch = body.under(0.0, 2.0, 0.0);
     let axis = body.vein.axis();
-    let on_axis = |x: f64| {
-        let probe = DVec3::new(x, insertion.y + 25.0, z_ins);
-        let p = nearest_on_polyline(&axis, probe);
-        // Exactly at this x on the subclavian part (which runs along x).
-        nearest_on_polyline(&axis, DVec3::new(x, p.y, p.z))
+    (0..=2)
+        .flat_map(|lateral| (0..=4).map(move |k| (lateral, k)))
+        .flat_map(|(lateral, k)| {
+            let x_site = x_ins - INSERTION_LATERAL_STEP_MM * f64::from(lateral);
+            let below = params.insertion_below_mm + 2.5 * f64::from(k);
+            let z_ins = body.clavicle_z(x_site.abs()) - body.clavicle_radius - below;
+            let insertion = body.under(x_site, z_ins, 0.0);
+            let inward = body.inward_normal(insertion);
+            let along_skin = move |d: DVec3| (d - inward * d.dot(inward)).normalize_or_zero();
+            let axis = &axis;
+            (0..=(TEXTBOOK_REACH_MM / 2.5) as u32)
+                .map(move |n| {
+                    let x = x_ins + TEXTBOOK_REACH_MM - 2.5 * f64::from(n);
+                    let p = nearest_on_polyline(axis, DVec3::new(x, insertion.y + 25.0, z_ins));
+                    // Exactly at this x on the subclavian part (which runs along x).
+                    nearest_on_polyline(axis, DVec3::new(x, p.y, p.z))
+                })
+                .filter(move |&p| {
+                    let d = (p - insertion).normalize_or_zero();
+                    let to_skin = 90.0 - d.angle_between(inward).to_degrees();
+                    let heading = along_skin(d)
+                        .angle_between(along_skin(notch - insertion))
+                        .to_degrees();
+                    to_skin <= TEXTBOOK_MAX_SKIN_ANGLE_DEG
+                        && heading <= TEXTBOOK_MAX_NOTCH_HEADING_DEG
+                        && first_reached(body, insertion, p - insertion, LABEL_VEIN).is_some()
+                })
+                .map(move |p| (insertion, p))
+        })
+        .collect()
+}
+
+/// Where the lung's centre (its dome's centre) goes for a body's textbook line: its dome's
+/// top `dome_above_clavicle_mm` above the clavicle's axis (the cupula, Moore's Clinically
+/// Oriented Anatomy), its boundary `vein_pleura_mm` past the vein's back wall on the line, so
+/// that a needle overshooting the vein meets the pleura (the complication the technique's
+/// flat angle avoids). Of the centres that do both, behind the line, the one nearest behind
+/// the junction of the clavicle's medial and middle thirds whose lung keeps
+/// [`LUNG_CLEAR_OF_VEIN_MM`] from the whole vein and which the line meets no more than 60°
+/// from the boundary's normal; `None` when none does.
+fn place_lung(body: &Body, params: &PatientParams) -> Option<DVec3> {
+    let d = (body.vein_target - body.insertion).try_normalize()?;
+    // Out through the vein's back wall.
+    let mut back = body.vein_target;
+    while body.vein.distance(back) < 0.0 {
+        back += d * 0.1;
+    }
+    let x_nominal = -(CLAVICLE_MEDIAL_X_MM + params.clavicle_length_mm / 4.0);
+    let centre_z =
+        body.clavicle_z(x_nominal.abs()) + params.dome_above_clavicle_mm - LUNG_RADIUS_MM;
+    let near_vein = body.vein.wall_points(body.vein_target, 40.0);
+    let whole_vein = body.vein.wall_points(body.vein_target, f64::INFINITY);
+    let mut trial = body.clone();
+    let mut clearance = |centre: DVec3, wall: &[DVec3]| {
+        trial.lung_centre = centre;
+        wall.iter()
+            .map(|&p| -trial.lung_inside_mm(p))
+            .fold(f64::INFINITY, f64::min)
     };
-    let vein_target = (0..=16)
-        .map(|n| on_axis(x_ins + 30.0 - 2.5 * f64::from(n)))
-        .find(|&p| {
-            first_reached(body, insertion, p - insertion, LABEL_VEIN).is_some()
-                && overshoot_reaches_lung(body, insertion, p)
-        });
-    let vein_target = vein_target?;
+    // The line meets the lung the drawn gap past the back wall, or further where the vein
+    // would come nearer than the drawn gap to the lung elsewhere.
+    // In 1 mm steps, up to 2 mm short of the overshoot's limit.
+    let steps = (OVERSHOOT_TO_LUNG_MM - 2.0 - params.vein_pleura_mm).max(0.0) as u32;
+    (0..=steps).find_map(|k| {
+        let hit = back + d * (params.vein_pleura_mm + f64::from(k));
+        let rho2 = LUNG_RADIUS_MM.powi(2) - (centre_z - hit.z).powi(2);
+        if rho2 <= 0.0 {
+            return None;
+        }
+        let rho = rho2.sqrt();
+        (0..=60)
+            .map(|n| f64::from(3 * n).to_radians())
+            .map(|phi| DVec3::new(hit.x + rho * phi.cos(), hit.y + rho * phi.sin(), centre_z))
+            .filter(|c| (*c - hit).dot(d) >= 0.5 * LUNG_RADIUS_MM)
+            .filter(|c| clearance(*c, &near_vein) >= params.vein_pleura_mm - 0.25)
+            .min_by(|a, b| (a.x - x_nominal).abs().total_cmp(&(b.x - x_nominal).abs()))
+            .filter(|c| clearance(*c, &whole_vein) >= LUNG_CLEAR_OF_VEIN_MM)
+    })
+}
+
+/// The landmarks of a body in its right-sided frame, or `None` when one cannot be placed or
+/// the textbook line (the artery now placed) is blocked or its overshoot misses the lung.
+fn place_landmarks(body: &Body) -> Option<Vec<(&'static str, DVec3)>> {
+    let depth = |p: DVec3| body.depth(p);
+    let (insertion, vein_target) = (body.insertion, body.vein_target);
+    let (x_ins, z_ins) = (insertion.x, insertion.z);
+    if first_reached(body, insertion, vein_target - insertion, LABEL_VEIN).is_none()
+        || !overshoot_reaches_lung(body, insertion, vein_target)
+    {
+        return None;
+    }
     // The artery target: the point of the artery's axis nearest the insertion site's x that a
     // straight needle reaches clear of the vein, bone and lung (aiming too cephalad and
     // posterior).
     let artery_axis = body.artery.axis();
     let artery_target = (0..=40)
         .map(|n| x_ins - f64::from(n / 2) * 2.5 * if n % 2 == 0 { 1.0 } else { -1.0 })
-        .map(|x| {
+        .flat_map(|x| {
             let near = nearest_on_polyline(
                 &artery_axis,
                 DVec3::new(x, insertion.y + 40.0, z_ins + 20.0),
             );
-            nearest_on_polyline(&artery_axis, DVec3::new(x, near.y, near.z))
+            let centre = nearest_on_polyline(&artery_axis, DVec3::new(x, near.y, near.z));
+            // The axis, then points 0.6 of the radius off it, the side facing the needle
+            // first.
+            let r = 0.6 * body.artery.distance(centre).abs();
+            let (u, v) = (centre - insertion)
+                .normalize_or(DVec3::Y)
+                .any_orthonormal_pair();
+            std::iter::once(centre).chain((0..8).map(move |k| {
+                let a = f64::from(k) * std::f64::consts::FRAC_PI_4;
+                centre + (u * a.cos() + v * a.sin()) * r
+            }))
         })
         .find(|&p| first_reached(body, insertion, p - insertion, LABEL_ARTERY).is_some());
     let artery_target = artery_target?;
-    // The pleura target: the highest point over the lung that a straight needle reaches clear
-    // of vessels and bone, 0.75 mm before the lung.
-    let a = DVec3::from_array(LUNG_SEMI_MM);
-    let pleura_target = (0..=8)
-        .flat_map(|polar| (0..12).map(move |azimuth| (polar, azimuth)))
+    // The pleura target: the point over the lung nearest the insertion site that a straight
+    // needle reaches clear of vessels and bone (a needle aimed too steeply), 0.75 mm before
+    // the lung.
+    let pleura_target = (0..=20)
+        .flat_map(|polar| (0..24).map(move |azimuth| (polar, azimuth)))
         .filter_map(|(polar, azimuth)| {
-            let (t, f) = (
+            let aim = body.lung_surface(
                 f64::from(polar) * 7.5f64.to_radians(),
-                f64::from(azimuth) * 30f64.to_radians(),
+                f64::from(azimuth) * 15f64.to_radians(),
             );
-            let aim = body.lung_centre
-                + DVec3::new(
-                    a.x * t.sin() * f.cos(),
-                    a.y * t.sin() * f.sin(),
-                    a.z * t.cos(),
-                );
             first_reached(body, insertion, aim - insertion, LABEL_LUNG)
+                // The line must go on into the lung for PLEURA_ENTRY_MM, not graze its
+                // boundary, which the smoothed lung mesh would miss.
+                .filter(|&(dir, lung)| {
+                    (1..=(PLEURA_ENTRY_MM / 0.5) as u32)
+                        .all(|k| body.label(lung + dir * (0.5 * f64::from(k))) == LABEL_LUNG)
+                })
                 .map(|(dir, lung)| lung - dir * 0.75)
         })
-        .max_by(|a, b| a.z.total_cmp(&b.z))?;
+        .min_by(|a, b| a.distance(insertion).total_cmp(&b.distance(insertion)));
+    let pleura_target = pleura_target?;
     // The sternal notch: where a line from the front on the midline at the notch's height
     // meets the skin.
     let sternal_notch = (0..400)
@@ -837,23 +1028,19 @@ fn measure(body: &Body, insertion: DVec3, vein_target: DVec3) -> Measurements {
             .reduce(|| f64::INFINITY, f64::min)
     };
     let vein_depth_mm = to_vein(&skin);
-    // The lung's boundary: points of its ellipsoid where the lung label holds 0.3 mm inside.
-    let a = DVec3::from_array(LUNG_SEMI_MM);
-    let lung: Vec<DVec3> = (0..=120)
+    // The lung's boundary: points of its capsule (the dome and 80 mm of its side) where the
+    // lung label holds 0.3 mm inside, near the vein target.
+    let lung: Vec<DVec3> = (0..=220)
         .flat_map(|polar| (0..240).map(move |azimuth| (polar, azimuth)))
         .filter_map(|(polar, azimuth)| {
-            let (t, f) = (
+            let q = body.lung_surface(
                 f64::from(polar) * 0.75f64.to_radians(),
                 f64::from(azimuth) * 1.5f64.to_radians(),
             );
-            let q = body.lung_centre
-                + DVec3::new(
-                    a.x * t.sin() * f.cos(),
-                    a.y * t.sin() * f.sin(),
-                    a.z * t.cos(),
-                );
-            let inward = (body.lung_centre - q).normalize_or_zero();
-            (q.distance(vein_target) < 40.0 && body.label(q + inward * 0.3) == LABEL_LUNG)
+            let c = body.lung_centre;
+            let inward = (DVec3::new(c.x, c.y, q.z.min(c.z)) - q).normalize_or_zero();
+            (q.distance(vein_target) < VEIN_PLEURA_REACH_MM
+                && body.label(q + inward * 0.3) == LABEL_LUNG)
                 .then_some(q)
         })
         .collect();
@@ -876,13 +1063,7 @@ fn measure(body: &Body, insertion: DVec3, vein_target: DVec3) -> Measurements {
     let area = inside as f64 * 0.04;
     let vein_diameter_mm = (4.0 * area / std::f64::consts::PI).sqrt();
     // Fat at the insertion site: the run of fat labels along the inward normal.
-    let inward = (skin_point_over(|p| body.depth(p), insertion + DVec3::Y * 10.0) - insertion)
-        .try_normalize()
-        .map_or(DVec3::Y, |d| -d);
-    let normal = (insertion + DVec3::Y * 10.0
-        - skin_point_over(|p| body.depth(p), insertion + DVec3::Y * 10.0))
-    .try_normalize()
-    .unwrap_or(inward);
+    let normal = body.inward_normal(insertion);
     let fat_steps = (0..800)
         .map(|n| body.label(insertion + normal * (0.05 * f64::from(n))))
         .filter(|&l| l == LABEL_FAT)
@@ -923,7 +1104,7 @@ pub fn generate_patient(options: &PatientOptions) -> Result<Patient, AnatomyErro
         let Some(body) = build(&params, options.side) else {
             continue;
         };
-        let Some(marks) = place_landmarks(&body, &params) else {
+        let Some(marks) = place_landmarks(&body) else {
             continue;
         };
         let at = |name: &str| marks.iter().find(|(n, _)| *n == name).map(|(_, p)| *p);
@@ -954,10 +1135,7 @@ pub fn generate_patient(options: &PatientOptions) -> Result<Patient, AnatomyErro
 impl Patient {
     /// The landmark called `name`.
     pub fn landmark(&self, name: &str) -> Option<DVec3> {
-        self.landmarks
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, p)| *p)
+        landmark::find(&self.landmarks, name)
     }
 
     /// The tissue label at `p` (LPS mm; the phantom's `LABEL_*` values).
@@ -986,6 +1164,53 @@ impl Patient {
     /// # Errors
     /// [`AnatomyError::BadOption`] for a voxel size outside 0.5–5 mm.
     pub fn volumes(&self, voxel_mm: f64) -> Result<(Volume<u8>, Volume<f32>), AnatomyError> {
+        let labels = self.sample(
+            voxel_mm,
+            |p, border, _| {
+                if border { LABEL_AIR } else { self.label_at(p) }
+            },
+        )?;
+        Ok((labels, self.body_distance_volume(voxel_mm)?))
+    }
+
+    /// The body's distance of [`Patient::volumes`] alone (mm, positive inside).
+    ///
+    /// # Errors
+    /// [`AnatomyError::BadOption`] for a voxel size outside 0.5–5 mm.
+    pub fn body_distance_volume(&self, voxel_mm: f64) -> Result<Volume<f32>, AnatomyError> {
+        self.sample(voxel_mm, |p, _, faces| self.depth_mm(p).min(faces) as f32)
+    }
+
+    /// How far each voxel of the grid of [`Patient::volumes`] lies inside the region of each
+    /// tissue under the skin, in the order of [`REGIONS`], mm, negative outside: smooth to
+    /// first order where the label map has voxel steps, so their zero levels are surfaces
+    /// without terraces. Capped a voxel and a half inside the box's faces, so where the
+    /// modelled region is cut a tissue's cut face lies a voxel behind the skin's, not in its
+    /// plane (coplanar faces z-fight in the view).
+    ///
+    /// # Errors
+    /// [`AnatomyError::BadOption`] for a voxel size outside 0.5–5 mm.
+    pub fn region_volumes(&self, voxel_mm: f64) -> Result<Vec<Volume<f32>>, AnatomyError> {
+        let all = self.sample(voxel_mm, |p, _, faces| {
+            let inside = self.body.regions_in(to_side(self.options.side, p));
+            inside.map(|d| d.min(faces - voxel_mm) as f32)
+        })?;
+        (0..REGIONS.len())
+            .map(|n| {
+                let data = all.data().iter().map(|v| v[n]).collect();
+                Volume::new(all.dims(), all.spacing_mm(), all.origin_mm(), data)
+                    .map_err(|e| AnatomyError::BadOption(e.to_string()))
+            })
+            .collect()
+    }
+
+    /// `f(point, on the grid's border, mm inside the box's faces less half a voxel)` on a grid
+    /// of `voxel_mm` over [`Patient::bounds_mm`], z slabs in parallel.
+    fn sample<T: Send + Copy + Default>(
+        &self,
+        voxel_mm: f64,
+        f: impl Fn(DVec3, bool, f64) -> T + Sync,
+    ) -> Result<Volume<T>, AnatomyError> {
         if !(voxel_mm.is_finite() && (0.5..=5.0).contains(&voxel_mm)) {
             return Err(AnatomyError::BadOption(format!(
                 "patient voxel size must be 0.5 to 5 mm, got {voxel_mm}"
@@ -1003,31 +1228,22 @@ impl Patient {
         let inner_lo = origin;
         let inner_hi =
             origin + DVec3::new((nx - 1) as f64, (ny - 1) as f64, (nz - 1) as f64) * voxel_mm;
-        let mut labels = vec![0u8; nx * ny * nz];
-        let mut distance = vec![0f32; nx * ny * nz];
-        labels
-            .par_chunks_mut(nx * ny)
-            .zip(distance.par_chunks_mut(nx * ny))
+        let mut data = vec![T::default(); nx * ny * nz];
+        data.par_chunks_mut(nx * ny)
             .enumerate()
-            .for_each(|(k, (l, d))| {
+            .for_each(|(k, slab)| {
                 for j in 0..ny {
                     for i in 0..nx {
                         let p = origin + DVec3::new(i as f64, j as f64, k as f64) * voxel_mm;
-                        let n = i + nx * j;
                         let border =
                             i == 0 || j == 0 || k == 0 || i + 1 == nx || j + 1 == ny || k + 1 == nz;
-                        l[n] = if border { LABEL_AIR } else { self.label_at(p) };
                         let faces = (p - inner_lo).min(inner_hi - p).min_element() - voxel_mm / 2.0;
-                        d[n] = self.depth_mm(p).min(faces) as f32;
+                        slab[i + nx * j] = f(p, border, faces);
                     }
                 }
             });
-        let spacing = [voxel_mm; 3];
-        let geometry = |e: clem_geom::VolumeError| AnatomyError::BadOption(e.to_string());
-        Ok((
-            Volume::new(dims, spacing, origin, labels).map_err(geometry)?,
-            Volume::new(dims, spacing, origin, distance).map_err(geometry)?,
-        ))
+        Volume::new(dims, [voxel_mm; 3], origin, data)
+            .map_err(|e| AnatomyError::BadOption(e.to_string()))
     }
 
     /// A name for people: `patient-SEED-SIDE` (and the BMI when it was given).

@@ -1,16 +1,17 @@
 //! From a CT (and optional label masks) or from the phantom to a [`Scene`].
 
 use crate::phantom::{
-    LABEL_AIR, LABEL_ARTERY, LABEL_CLAVICLE, LABEL_FAT, LABEL_FIRST_RIB, LABEL_LUNG, LABEL_MUSCLE,
+    LABEL_ARTERY, LABEL_CLAVICLE, LABEL_FAT, LABEL_FIRST_RIB, LABEL_LUNG, LABEL_MUSCLE, LABEL_SKIN,
     LABEL_VEIN, Phantom,
 };
-use crate::scene::landmark;
 use crate::segment::{
     SurfaceOptions, bone_mask, deepest_point, extreme_point, lung_mask, mask_surface, open_largest,
     resample_nearest, voxels_in,
 };
-use crate::{AnatomyError, Scene, Tissue, TissueRole, body_mask};
+use crate::{AnatomyError, body_mask};
 use clem_geom::{DVec3, Volume};
+use clem_scene::landmark;
+use clem_scene::{Scene, Tissue, TissueRole};
 
 /// Thresholds and sizes for building a scene from a CT.
 #[derive(Debug, Clone, PartialEq)]
@@ -355,9 +356,9 @@ fn label_values(map: &LabelMap) -> Vec<(f64, String)> {
         .collect()
 }
 
-/// A skin from an analytic body distance (mm, positive inside): its zero level (smooth, no
+/// A surface from an analytic distance (mm, positive inside): its zero level (smooth, no
 /// voxel terraces), lightly smoothed and decimated as `surface` says.
-fn distance_skin(
+fn distance_surface(
     distance: &Volume<f32>,
     surface: &SurfaceOptions,
 ) -> Result<clem_geom::TriMesh, AnatomyError> {
@@ -375,76 +376,88 @@ fn distance_skin(
 /// fat, muscle, the clavicle and the first rib, the subclavian vein and artery, and the lung
 /// (with its pleural layer), with the phantom's landmarks.
 pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scene, AnatomyError> {
+    let labels = &phantom.labels;
+    // The tissues under the skin stop one voxel inside the map's outer layer, so where the
+    // modelled region is cut their cut faces lie a voxel behind the skin's instead of in its
+    // plane (coplanar faces z-fight in the view).
+    let [nx, ny, nz] = labels.dims();
+    let inner = |n: usize| {
+        let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
+        let inside = |v: usize, len: usize| v >= 2 && v + 2 < len;
+        inside(i, nx) && inside(j, ny) && inside(k, nz)
+    };
     labelled_scene(
         "phantom",
-        &phantom.labels,
         &phantom.body_distance(),
         &phantom.landmarks,
         "first_rib",
         surface,
+        &|label| {
+            let mut mask = labels.filled_like(false);
+            for (n, (o, &l)) in mask.data_mut().iter_mut().zip(labels.data()).enumerate() {
+                *o = l == label && inner(n);
+            }
+            mask_surface(&mask, surface)
+        },
     )
 }
 
-/// A generated patient's scene: its label map and body distance on a grid of `voxel_mm`
-/// through the same steps as the phantom's, with the patient's landmarks. The ribs (all
-/// labelled as bone with the first rib's label) are one tissue, `ribs`.
+/// A generated patient's scene on a grid of `voxel_mm`: the skin from its body distance and
+/// every tissue under it from its region's distance ([`crate::Patient::region_volumes`]), so no
+/// surface has voxel terraces, with the patient's landmarks. The ribs (all labelled as bone
+/// with the first rib's label) are one tissue, `ribs`.
 pub fn patient_scene(
     patient: &crate::Patient,
     voxel_mm: f64,
     surface: &SurfaceOptions,
 ) -> Result<Scene, AnatomyError> {
-    let (labels, distance) = patient.volumes(voxel_mm)?;
+    let regions = patient.region_volumes(voxel_mm)?;
     labelled_scene(
         &patient.name(),
-        &labels,
-        &distance,
+        &patient.body_distance_volume(voxel_mm)?,
         &patient.landmarks,
         "ribs",
         surface,
+        &|label| {
+            let n = crate::patient::REGIONS
+                .iter()
+                .position(|&l| l == label)
+                .ok_or_else(|| AnatomyError::BadOption(format!("no region for label {label}")))?;
+            distance_surface(&regions[n], surface)
+        },
     )
 }
 
-/// A scene from a label map with the phantom's `LABEL_*` values and an analytic body
-/// distance for the skin; the first-rib label's tissue is called `rib_name`.
+/// A scene of the phantom's tissues (its `LABEL_*` values): the skin from an analytic body
+/// distance, each tissue under it from `region(label)`; the first-rib label's tissue is
+/// called `rib_name`.
 fn labelled_scene(
     name: &str,
-    labels: &Volume<u8>,
     body_distance: &Volume<f32>,
     landmarks: &[(String, DVec3)],
     rib_name: &str,
     surface: &SurfaceOptions,
+    region: &(dyn Fn(u8) -> Result<clem_geom::TriMesh, AnatomyError> + Sync),
 ) -> Result<Scene, AnatomyError> {
-    let mask = |keep: &dyn Fn(u8) -> bool| {
-        let mut m = labels.filled_like(false);
-        for (o, &l) in m.data_mut().iter_mut().zip(labels.data()) {
-            *o = keep(l);
-        }
-        m
-    };
-    type Part<'a> = (&'a str, TissueRole, &'a dyn Fn(u8) -> bool);
-    let parts: [Part; 8] = [
-        ("skin", TissueRole::Skin, &|l| l != LABEL_AIR),
-        ("subcutaneous_fat", TissueRole::Fat, &|l| l == LABEL_FAT),
-        ("pectoralis_major", TissueRole::Muscle, &|l| {
-            l == LABEL_MUSCLE
-        }),
-        ("clavicle", TissueRole::Bone, &|l| l == LABEL_CLAVICLE),
-        (rib_name, TissueRole::Bone, &|l| l == LABEL_FIRST_RIB),
-        ("subclavian_vein", TissueRole::Vein, &|l| l == LABEL_VEIN),
-        ("subclavian_artery", TissueRole::Artery, &|l| {
-            l == LABEL_ARTERY
-        }),
-        ("lung", TissueRole::Lung, &|l| l == LABEL_LUNG),
+    let parts = [
+        ("skin", TissueRole::Skin, LABEL_SKIN),
+        ("subcutaneous_fat", TissueRole::Fat, LABEL_FAT),
+        ("pectoralis_major", TissueRole::Muscle, LABEL_MUSCLE),
+        ("clavicle", TissueRole::Bone, LABEL_CLAVICLE),
+        (rib_name, TissueRole::Bone, LABEL_FIRST_RIB),
+        ("subclavian_vein", TissueRole::Vein, LABEL_VEIN),
+        ("subclavian_artery", TissueRole::Artery, LABEL_ARTERY),
+        ("lung", TissueRole::Lung, LABEL_LUNG),
     ];
     let tissues = parts
         .iter()
-        .map(|(name, role, keep)| {
-            let mesh = if *role == TissueRole::Skin {
-                distance_skin(body_distance, surface)?
+        .map(|&(name, role, label)| {
+            let mesh = if role == TissueRole::Skin {
+                distance_surface(body_distance, surface)?
             } else {
-                mask_surface(&mask(*keep), surface)?
+                region(label)?
             };
-            Ok(Tissue::new(*name, *role, mesh))
+            Ok(Tissue::new(name, role, mesh))
         })
         .collect::<Result<Vec<_>, AnatomyError>>()?;
     Ok(Scene {

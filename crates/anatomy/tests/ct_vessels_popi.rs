@@ -6,8 +6,8 @@
 mod common;
 
 use clem_anatomy::ct_vessels::{CLEARANCE_MM, ct_vessels};
-use clem_anatomy::scene::landmark;
 use clem_anatomy::{SceneOptions, Side};
+use clem_scene::landmark;
 use common::data;
 
 #[test]

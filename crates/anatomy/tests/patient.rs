@@ -4,9 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::phantom::{LABEL_AIR, LABEL_ARTERY, LABEL_LUNG, LABEL_SKIN, LABEL_VEIN};
-use clem_anatomy::scene::landmark;
 use clem_anatomy::{Patient, PatientOptions, Side, generate_patient};
 use clem_geom::DVec3;
+use clem_scene::landmark;
 use rayon::prelude::*;
 use std::sync::OnceLock;
 
@@ -242,4 +242,113 @@ fn plane_rms(pts: &[DVec3]) -> f64 {
         .sum::<f64>()
         / n)
         .sqrt()
+}
+
+#[test]
+fn the_cut_faces_stay_out_of_the_front_view_and_apart() {
+    for (bmi, side) in [(17.0, Side::Right), (17.0, Side::Left), (40.0, Side::Right)] {
+        let p = generate_patient(&PatientOptions {
+            seed: 18,
+            bmi: Some(bmi),
+            side,
+        })
+        .unwrap();
+        // Beside the chest, the body's side turns away from the front view all the way to the
+        // modelled box's lateral face: no shelf of body facing the front (the skin's y rises
+        // at least 0.3 mm per mm outwards over the last 10 mm inside the face; a shelf is flat).
+        let (lo, hi) = p.bounds_mm();
+        let (edge, out) = match side {
+            Side::Right => (lo.x, -1.0),
+            Side::Left => (hi.x, 1.0),
+        };
+        for z in [-100.0, -60.0, -20.0] {
+            let near = edge - out * 2.0;
+            let far = edge - out * 12.0;
+            let slope = (skin_y(&p, near, z) - skin_y(&p, far, z)) / 10.0;
+            assert!(slope >= 0.3, "BMI {bmi} {side:?} z {z}: slope {slope}");
+        }
+    }
+    // The tissues under the skin end inside the skin's cut faces, not in their plane (coplanar
+    // faces z-fight in the view).
+    let p = generate_patient(&PatientOptions {
+        seed: 18,
+        bmi: None,
+        side: Side::Right,
+    })
+    .unwrap();
+    let scene =
+        clem_anatomy::patient_scene(&p, 1.0, &clem_anatomy::SurfaceOptions::default()).unwrap();
+    let skin = scene.skin().unwrap().mesh.bounds().unwrap();
+    for t in &scene.tissues {
+        if t.role == clem_scene::TissueRole::Skin {
+            continue;
+        }
+        let (a, b) = t.mesh.bounds().unwrap();
+        let inset = (a - skin.0).min(skin.1 - b).min_element();
+        assert!(
+            inset >= 0.5,
+            "{}: {inset} mm inside the skin's bounds",
+            t.name
+        );
+    }
+}
+
+#[test]
+fn the_tissue_surfaces_have_no_voxel_terraces() {
+    // The fat's surfaces within 15 mm of the insertion site lie on the analytic layer boundaries (2 mm
+    // and 2 mm + fat below the skin); a surface from the voxel label map strays by its
+    // terraces.
+    let p = generate_patient(&PatientOptions {
+        seed: 23,
+        bmi: None,
+        side: Side::Right,
+    })
+    .unwrap();
+    let surface = clem_anatomy::SurfaceOptions::default();
+    let scene = clem_anatomy::patient_scene(&p, 1.0, &surface).unwrap();
+    let ins = p.landmark(landmark::INSERTION_SITE).unwrap();
+    let boundaries = [
+        clem_anatomy::patient::SKIN_MM,
+        clem_anatomy::patient::SKIN_MM + p.params.fat_mm,
+    ];
+    let p95 = |mesh: &clem_geom::TriMesh| {
+        let mut off: Vec<f64> = mesh
+            .positions()
+            .iter()
+            .filter(|v| v.distance(ins) < 15.0)
+            .map(|v| {
+                let d = p.depth_mm(*v);
+                boundaries
+                    .iter()
+                    .map(|b| (d - b).abs())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        assert!(
+            off.len() > 100,
+            "{} vertices near the insertion site",
+            off.len()
+        );
+        off.sort_by(f64::total_cmp);
+        off[off.len() * 95 / 100]
+    };
+    let fat = &scene
+        .tissues
+        .iter()
+        .find(|t| t.name == "subcutaneous_fat")
+        .unwrap()
+        .mesh;
+    let smooth = p95(fat);
+    let (labels, _) = p.volumes(1.0).unwrap();
+    let mut mask = labels.filled_like(false);
+    for (o, &l) in mask.data_mut().iter_mut().zip(labels.data()) {
+        *o = l == clem_anatomy::phantom::LABEL_FAT;
+    }
+    let voxels = p95(&clem_anatomy::mask_surface(&mask, &surface).unwrap());
+    eprintln!(
+        "fat surfaces off the layer boundaries, 95th percentile: {smooth:.3} mm analytic, {voxels:.3} mm from the label map"
+    );
+    // Measured: 0.001 mm analytic, 0.117 mm from the label map.
+    assert!(smooth < 0.02, "{smooth} mm");
+    assert!(voxels > 0.06, "{voxels} mm");
 }

@@ -1,16 +1,17 @@
-//! Scenes: the phantom's (every role and landmark, landmarks where their names say), the
-//! folder round trip and the cache, and scenes from the real CTs in `../shared/data`.
+//! Scenes: the phantom's (every role and landmark, landmarks where their names say), and
+//! scenes from the real CTs in `../shared/data`. (Scene folders are clem-io's tests, the
+//! built-in scene's cache clem-app's.)
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
 
 use clem_anatomy::phantom::LABEL_ARTERY;
-use clem_anatomy::scene::landmark;
 use clem_anatomy::{
-    BUILTIN_SURFACE, LabelMap, PhantomOptions, SceneOptions, TissueRole, builtin_scene,
-    phantom_scene, read_scene, scene_from_ct, thorax_phantom, write_scene,
+    BUILTIN_SURFACE, LabelMap, PhantomOptions, SceneOptions, phantom_scene, scene_from_ct,
+    thorax_phantom,
 };
 use clem_geom::{DVec3, RayCaster, Volume};
+use clem_scene::{TissueRole, landmark};
 use common::data;
 
 #[test]
@@ -68,36 +69,6 @@ fn phantom_scene_has_every_role_and_landmark_in_place() {
         inside * 100 >= total * 95,
         "{inside} of {total} artery voxels inside its mesh"
     );
-}
-
-#[test]
-fn scene_folder_round_trip_and_builtin_cache() {
-    let dir = tempfile::tempdir().unwrap();
-    let (built, cached) = builtin_scene(Some(dir.path())).unwrap();
-    assert!(!cached);
-    let (again, cached) = builtin_scene(Some(dir.path())).unwrap();
-    assert!(cached, "second start reads the cache");
-    assert_eq!(built.tissues.len(), again.tissues.len());
-    for (a, b) in built.tissues.iter().zip(&again.tissues) {
-        assert_eq!(a.name, b.name);
-        assert_eq!(a.role, b.role);
-        assert_eq!(a.mesh.positions(), b.mesh.positions());
-        assert_eq!(a.mesh.triangles(), b.mesh.triangles());
-        assert!(a.mesh.triangle_count() <= 150_000);
-    }
-    assert_eq!(built.landmarks.len(), again.landmarks.len());
-    let copy = dir.path().join("copy");
-    write_scene(&again, &copy).unwrap();
-    let read = read_scene(&copy).unwrap();
-    assert_eq!(read.landmark("vein_target"), again.landmark("vein_target"));
-    // Bad folders: one line naming the file.
-    let e = read_scene(&dir.path().join("missing"))
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("missing") && !e.contains('\n'), "{e}");
-    std::fs::write(copy.join("scene.toml"), "[[tissue]]\nname = 1\n").unwrap();
-    let e = read_scene(&copy).unwrap_err().to_string();
-    assert!(e.contains("scene.toml") && !e.contains('\n'), "{e}");
 }
 
 /// Mean HU of `ct` at world point `p` (nearest voxel), if inside.

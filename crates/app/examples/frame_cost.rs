@@ -3,9 +3,10 @@
 //! [FRAMES] [--render]`.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, Tissue, TissueRole, builtin_scene, default_cache_root};
+use clem_app::scene_cache::{builtin_scene, default_cache_root};
 use clem_app::{FrameCost, FrameCostOptions, measure_frame_cost};
 use clem_render::primitives::uv_sphere_mesh;
+use clem_scene::{Scene, Tissue, TissueRole};
 
 fn print(name: &str, c: &FrameCost) {
     println!(

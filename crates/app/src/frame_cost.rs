@@ -9,9 +9,9 @@ use crate::loading::prepare;
 use crate::panels::{self, PanelState, Readout, TissueToggle};
 use crate::view3d::{add_scene, apply_frame, frame_desc, home_camera};
 use anyhow::Result;
-use clem_anatomy::Scene;
 use clem_haptics::{BUTTON_2, VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget};
 use clem_render::{OffscreenRenderer, Quality, QualityChoice, StereoMode};
+use clem_scene::Scene;
 use clem_sim::needle::orientation_for;
 use clem_sim::{LiveClock, LiveOptions, LiveSession, SessionConfig};
 use eframe::egui;
@@ -169,16 +169,7 @@ pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<F
         options.skin_opacity,
         quality,
     )?;
-    let tissues = prepared
-        .scene
-        .tissues
-        .iter()
-        .map(|t| TissueToggle {
-            name: t.name.clone(),
-            role: t.role,
-            visible: true,
-        })
-        .collect();
+    let tissues = TissueToggle::all_visible(&prepared.scene);
     let mut panel = PanelState::new(&prepared.config.skin, tissues);
     let ctx = egui::Context::default();
     let (w, h) = options.render_size.unwrap_or((1280, 720));

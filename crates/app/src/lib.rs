@@ -11,12 +11,15 @@
 //!   tool pose ([`view3d`]); the panels ([`panels`], [`plot`]) show the same snapshot.
 //! - What the device is doing (ok, stale, tripped with the cause, emergency stop: [`status`])
 //!   is shown in the 3D view's corner and in the panel, and written to stderr when it changes.
+//! - [`scene_cache`]: where the built-in phantom's and generated patients' scenes are cached
+//!   (`$CLEM_CACHE_DIR`, `$XDG_CACHE_HOME/clem` or `$HOME/.cache/clem`) and how.
 //! - [`measure_frame_cost`]: the per-frame CPU path without a window, for `clem bench`.
 //!
 //! Panels are functions of a `&mut egui::Ui` and plain state, so that `egui_kittest` renders
 //! them in tests without a window.
 
 mod app;
+pub mod bench;
 pub mod device;
 pub mod frame_cost;
 pub mod history;
@@ -27,8 +30,10 @@ pub mod panels;
 pub mod plot;
 pub mod recording;
 pub mod replay;
+pub mod scene_cache;
 pub mod settings;
 pub mod status;
+mod trainer;
 pub mod ultrasound_view;
 pub mod view3d;
 

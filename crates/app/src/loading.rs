@@ -2,13 +2,13 @@
 //! a scene folder, or a CT; then what the frame loop needs from it (the skin's deformer, ray
 //! caster and normal incidence). The window shows the steps as they come.
 
+use crate::scene_cache::{builtin_scene, builtin_scene_is_cached, default_cache_root};
 use anyhow::{Context, Result};
-use clem_anatomy::{
-    Scene, SceneOptions, builtin_scene, builtin_scene_dir, default_cache_root, read_scene,
-    scene::landmark, scene_from_ct,
-};
+use clem_anatomy::{SceneOptions, scene_from_ct};
 use clem_geom::RayCaster;
+use clem_io::read_scene;
 use clem_render::SkinUploader;
+use clem_scene::{Scene, landmark};
 use clem_sim::SessionConfig;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -31,10 +31,7 @@ impl SceneSource {
     pub fn describe(&self) -> String {
         match self {
             Self::Builtin => {
-                let cached = default_cache_root()
-                    .map(|r| builtin_scene_dir(&r).join(clem_anatomy::SCENE_FILE))
-                    .is_some_and(|p| p.is_file());
-                if cached {
+                if builtin_scene_is_cached(default_cache_root().as_deref()) {
                     "reading the built-in phantom (cached)".to_owned()
                 } else {
                     "building the built-in phantom (first start: a few seconds; cached after)"
@@ -113,7 +110,7 @@ pub fn prepare(scene: Scene, config: SessionConfig) -> Result<PreparedScene> {
     let skin_index = scene
         .tissues
         .iter()
-        .position(|t| t.role == clem_anatomy::TissueRole::Skin)
+        .position(|t| t.role == clem_scene::TissueRole::Skin)
         .with_context(|| format!("scene '{}' has no tissue with role skin", scene.name))?;
     let skin = &scene.tissues[skin_index].mesh;
     let caster = RayCaster::new(skin).context("cannot index the skin for picking")?;

@@ -8,11 +8,11 @@
 use crate::history::{HistoryState, history_section};
 use crate::plot::ForcePlot;
 use crate::status::DeviceStatus;
-use clem_anatomy::TissueRole;
 use clem_geom::DVec3;
 use clem_haptics::ServoStats;
 use clem_model::AnyProfile;
 use clem_render::{Camera, StereoMode, StereoRig};
+use clem_scene::{Scene, TissueRole};
 use clem_sim::{Metrics, Outcome, SkinMechanics, ToolMaterial, ToolMode, TraceRow};
 use eframe::egui;
 use egui::{Color32, RichText};
@@ -158,6 +158,21 @@ pub struct TissueToggle {
     pub role: TissueRole,
     /// Whether it is drawn.
     pub visible: bool,
+}
+
+impl TissueToggle {
+    /// A toggle for each of the scene's tissues, in its order, all drawn.
+    pub fn all_visible(scene: &Scene) -> Vec<Self> {
+        scene
+            .tissues
+            .iter()
+            .map(|t| Self {
+                name: t.name.clone(),
+                role: t.role,
+                visible: true,
+            })
+            .collect()
+    }
 }
 
 /// What the procedure panel (and the HUD) shows, taken from one servo snapshot, the servo's

@@ -267,7 +267,7 @@ impl ForcePlot {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
-    use clem_anatomy::TissueRole;
+    use clem_scene::TissueRole;
 
     fn row(
         tool: ToolMode,

@@ -20,7 +20,7 @@
 //! and rings the tip; otherwise it says how far off the plane the tip is.
 
 use anyhow::{Context, Result};
-use clem_anatomy::Scene;
+use clem_scene::Scene;
 use clem_sim::{ProbePlacement, ProbePlane, Snapshot};
 use clem_ultrasound::bmode::ELEVATION_SIGMA_MM;
 use clem_ultrasound::{FrameRequest, Imaging, NeedleState, PlaneKind, ProbePose, UltrasoundScene};

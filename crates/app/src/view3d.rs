@@ -11,7 +11,7 @@
 
 use crate::panels::StereoSettings;
 use anyhow::{Context, Result};
-use clem_anatomy::{Scene, decimate_within};
+use clem_anatomy::decimate_within;
 use clem_geom::TriMesh;
 use clem_render::material::palette;
 use clem_render::primitives::needle_transform;
@@ -20,6 +20,7 @@ use clem_render::{
     Camera, Eye, FrameDesc, Material, MeshHandle, OutputTexture, Quality, Renderer, SkinUploader,
     UploadStats,
 };
+use clem_scene::Scene;
 use clem_sim::{LiveFrame, Snapshot, ToolMode};
 use eframe::egui;
 use glam::{DMat4, DQuat, DVec3};

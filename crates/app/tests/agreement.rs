@@ -6,14 +6,15 @@
 //! the same dent; under a fingertip the skin follows the tip exactly.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, builtin_scene, default_cache_root};
 use clem_app::device::{DeviceChoice, open_device};
 use clem_app::loading::{PreparedScene, prepare};
 use clem_app::panels::StereoSettings;
+use clem_app::scene_cache::{builtin_scene, default_cache_root};
 use clem_app::view3d::{add_scene, apply_frame, frame_desc};
 use clem_haptics::{BUTTON_2, DeviceModel, VirtualTarget};
 use clem_model::{AnyProfile, Profile};
 use clem_render::{Camera, OffscreenRenderer, Quality};
+use clem_scene::Scene;
 use clem_sim::needle::orientation_for;
 use clem_sim::{LiveOptions, LiveSession, SessionConfig, ToolMode};
 use glam::DVec3;

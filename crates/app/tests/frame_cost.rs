@@ -2,7 +2,7 @@
 //! on the built-in phantom and reports what it moved and uploaded.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{builtin_scene, default_cache_root};
+use clem_app::scene_cache::{builtin_scene, default_cache_root};
 use clem_app::{FrameCostOptions, measure_frame_cost};
 
 #[test]

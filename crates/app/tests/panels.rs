@@ -2,7 +2,6 @@
 //! llvmpipe where there is no GPU), and what clicking their buttons asks for.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::TissueRole;
 use clem_app::egui;
 use clem_app::panels::{
     self, ModelChoice, PanelAction, PanelState, Readout, TissueToggle, controls_help, device_badge,
@@ -14,6 +13,7 @@ use clem_haptics::{
     DeviceErrorKind, SafetyInputs, SafetyMode, SafetyStatus, ServoState, ServoStats,
 };
 use clem_model::ClemProfile;
+use clem_scene::TissueRole;
 use clem_sim::{Metrics, Outcome, SessionConfig, ToolMaterial, ToolMode, TraceEvent, TraceRow};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
@@ -316,15 +316,15 @@ fn hud_line(r: &Readout) -> String {
 
 #[test]
 fn the_hud_shows_the_force_the_device_renders() {
-    use clem_anatomy::scene::landmark;
     use clem_haptics::{
         BUTTON_2, HapticDevice as _, ServoConfig, ServoCore, TargetSource, VirtualClock,
         VirtualDevice, VirtualDeviceConfig, VirtualTarget,
     };
+    use clem_scene::landmark;
     // The fingertip pressed 25 mm into the skin at the insertion site, on the virtual Touch
     // through the servo: the skin asks for more than the device renders (its clamp, the
     // haptic mapping).
-    let scene = clem_anatomy::builtin_scene(None).unwrap().0;
+    let scene = clem_anatomy::builtin_scene().unwrap();
     let site = scene.landmark(landmark::INSERTION_SITE).unwrap();
     let aim = scene.landmark(landmark::VEIN_TARGET).unwrap();
     let into = (aim - site).normalize();

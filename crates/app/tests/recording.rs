@@ -4,13 +4,13 @@
 //! clear message and the session log kept.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, builtin_scene, default_cache_root};
 use clem_app::recording::{
     FinishedProcedure, RecordsReply, RecordsWorker, RunInfo, record_finished, record_procedure,
 };
+use clem_app::scene_cache::{builtin_scene, default_cache_root};
 use clem_haptics::{VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget};
 use clem_records::{Filter, Location, Records};
+use clem_scene::{Scene, landmark};
 use clem_sim::needle::orientation_for;
 use clem_sim::{LiveClock, LiveOptions, LiveSession, LogTarget, SessionConfig, read_log};
 use std::path::Path;
@@ -181,6 +181,53 @@ fn a_database_that_cannot_be_written_is_one_message_and_the_log_is_kept() {
     );
     assert!(first.exists(), "the session log is kept");
     worker.finish();
+}
+
+/// The records thread crosses threads with the window: in a loop of fresh workers, procedures
+/// recorded and histories asked in turn are answered in the order asked, each history holding
+/// every procedure recorded before it, and `finish` (the window closing) waits for the last
+/// answer; every temporary log is removed once its row is written.
+#[test]
+fn the_records_thread_answers_in_order_and_finish_waits_for_every_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let (first, second) = (dir.path().join("c1.jsonl"), dir.path().join("c2.jsonl"));
+    two_attempts(&first, &second);
+    for round in 0..10 {
+        let location = Location::Sqlite(dir.path().join(format!("r{round}.sqlite")));
+        let worker = RecordsWorker::start(location).unwrap();
+        let mut logs = Vec::new();
+        for k in 0..4 {
+            let log = dir.path().join(format!("r{round}-{k}.jsonl"));
+            std::fs::copy(&first, &log).unwrap();
+            worker.record(FinishedProcedure {
+                run: run_info("cy"),
+                params: serde_json::Value::Null,
+                log: log.clone(),
+            });
+            worker.history("cy");
+            logs.push(log);
+        }
+        // Some answers may be in while the window goes on; closing waits for the rest.
+        let mut replies = worker.poll();
+        replies.extend(worker.finish());
+        assert_eq!(replies.len(), 8, "round {round}: {replies:?}");
+        for (k, pair) in replies.chunks(2).enumerate() {
+            let [
+                RecordsReply::Recorded { id, trainee },
+                RecordsReply::History { procedures, .. },
+            ] = pair
+            else {
+                panic!("round {round}, request {k}: {pair:?}");
+            };
+            assert_eq!(trainee, "cy");
+            assert_eq!(procedures.len(), k + 1, "round {round}");
+            assert_eq!(procedures.last().map(|p| p.id), Some(*id), "round {round}");
+        }
+        assert!(
+            logs.iter().all(|l| !l.exists()),
+            "round {round}: logs removed"
+        );
+    }
 }
 
 /// The window's replay takes a log recorded with its own configuration and refuses, in one

@@ -262,7 +262,7 @@ impl RestScan {
                     .filter(|(a, b)| near(a) && near(b))
                     .map(|(a, b)| a.distance(b))
                     .collect();
-                (p.to_vec(), sanity::median(lengths))
+                (p.to_vec(), clem_geom::timing::median(lengths))
             }
             ScanSurface::Mesh(mesh) => (mesh.positions().to_vec(), None),
             ScanSurface::Points(points) => (points.clone(), None),
@@ -287,7 +287,7 @@ impl RestScan {
                 })
                 .filter(|d| d.is_finite())
                 .collect();
-            sanity::median(nearest)
+            clem_geom::timing::median(nearest)
         });
         Self { points, spacing_mm }
     }

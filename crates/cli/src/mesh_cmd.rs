@@ -8,11 +8,13 @@ use anyhow::{Context, Result};
 use clap::{ArgGroup, Args, ValueEnum};
 use clem_anatomy::ct_vessels::{CtVessels, ct_vessels};
 use clem_anatomy::{
-    LabelMap, SceneOptions, Side, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, TissueRole, body_mask,
-    marching_cubes, scene_from_ct, taubin_smooth, write_scene,
+    LabelMap, SceneOptions, Side, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, body_mask,
+    marching_cubes, scene_from_ct, taubin_smooth,
 };
 use clem_geom::Volume;
+use clem_io::write_scene;
 use clem_io::{MeshFormat, read_dicom_series, read_nifti, write_mesh};
+use clem_scene::TissueRole;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -274,7 +276,7 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         .iter()
         .cloned()
         .chain(
-            clem_anatomy::scene::landmark::ALL
+            clem_scene::landmark::ALL
                 .iter()
                 .filter(|n| scene.landmark(n).is_none())
                 .map(|n| format!("landmark {n} not placed (give it with --landmark)")),
@@ -436,14 +438,14 @@ fn vessels_json(v: &CtVessels) -> serde_json::Value {
 
 /// The landmarks that lie on the skin (the rest lie inside the body).
 const SKIN_LANDMARKS: [&str; 3] = [
-    clem_anatomy::scene::landmark::INSERTION_SITE,
-    clem_anatomy::scene::landmark::STERNAL_NOTCH,
-    clem_anatomy::scene::landmark::CLAVICLE_POINT,
+    clem_scene::landmark::INSERTION_SITE,
+    clem_scene::landmark::STERNAL_NOTCH,
+    clem_scene::landmark::CLAVICLE_POINT,
 ];
 
 /// Refuses a `--landmark` on the skin farther than [`sanity::MAX_OFF_SURFACE_MM`] from the
 /// scene's skin, and any other outside the scene's bounds.
-fn check_landmarks(scene: &clem_anatomy::Scene, given: &[String]) -> Result<()> {
+fn check_landmarks(scene: &clem_scene::Scene, given: &[String]) -> Result<()> {
     if given.is_empty() {
         return Ok(());
     }

@@ -5,9 +5,11 @@
 use anyhow::{Context, Result};
 use clap::Args;
 use clem_anatomy::{
-    BUILTIN_SURFACE, PATIENT_VOXEL_MM, Patient, PatientOptions, Side, default_cache_root,
-    generate_patient, patient_scene, patient_scene_cached, patient_scene_dir, write_scene,
+    BUILTIN_SURFACE, PATIENT_VOXEL_MM, Patient, PatientOptions, Side, generate_patient,
+    patient_scene,
 };
+use clem_app::scene_cache::{default_cache_root, patient_scene_cached, patient_scene_dir};
+use clem_io::write_scene;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -123,7 +125,7 @@ pub fn scene_dir(scene: Option<&Path>, patient: Option<u64>) -> Result<Option<Pa
                 .with_context(|| format!("cannot build patient {seed}'s scene"))?;
             let dir = patient_scene_dir(&root, &patient);
             anyhow::ensure!(
-                dir.join(clem_anatomy::SCENE_FILE).is_file(),
+                dir.join(clem_scene::SCENE_FILE).is_file(),
                 "cannot write patient {seed}'s scene to {}",
                 dir.display()
             );

@@ -3,7 +3,8 @@
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Args};
 use clem_anatomy::phantom::LABEL_NAMES;
-use clem_anatomy::{BUILTIN_SURFACE, PhantomOptions, phantom_scene, thorax_phantom, write_scene};
+use clem_anatomy::{BUILTIN_SURFACE, PhantomOptions, phantom_scene, thorax_phantom};
+use clem_io::write_scene;
 use clem_io::{write_nifti_f32, write_nifti_u8};
 use std::path::PathBuf;
 
@@ -67,7 +68,7 @@ pub fn run(args: &PhantomArgs) -> Result<()> {
             .map(|&(value, name)| clem_io::LabelEntry {
                 value: i64::from(value),
                 name: name.to_owned(),
-                rgb: clem_anatomy::TissueRole::from_structure_name(name).map_or([0, 0, 0], |r| {
+                rgb: clem_scene::TissueRole::from_structure_name(name).map_or([0, 0, 0], |r| {
                     r.default_colour().map(|c| (c * 255.0).round() as u8)
                 }),
             })

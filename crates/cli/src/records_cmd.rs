@@ -55,7 +55,8 @@ pub struct ListArgs {
     /// Only this trainee's procedures.
     #[arg(long)]
     pub trainee: Option<String>,
-    /// Only those started on or after this UTC date (YYYY-MM-DD[THH:MM[:SS]]).
+    /// Only those started on or after this UTC date: YYYY-MM-DD, optionally with THH:MM or
+    /// THH:MM:SS.
     #[arg(long, value_name = "DATE")]
     pub since: Option<String>,
     /// Print one JSON object: {"procedures": [...]}.

@@ -3,12 +3,12 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster};
 use clem_render::{
     Camera, FrameDesc, Material, MeshHandle, OffscreenRenderer, Quality, QualityChoice,
     SkinUploader, StereoMode, ViewPreset, save_png,
 };
+use clem_scene::{Scene, TissueRole};
 use clem_sim::SkinMechanics;
 use std::path::PathBuf;
 
@@ -172,7 +172,10 @@ fn press_skin(scene: &Scene, contact: DVec3, depth_mm: f64) -> Result<Press> {
     let normal = near.normal;
     let pressed = near.point - normal * depth_mm;
     let mechanics = SkinMechanics::shipped()?;
-    let mut deformer = clem_model::Deformer::new(skin.mesh.positions(), mechanics.finger.profile)?;
+    let mut deformer = clem_model::Deformer::new(
+        std::sync::Arc::clone(skin.mesh.shared_positions()),
+        mechanics.finger.profile,
+    )?;
     let moved = deformer.apply(near.point, pressed).to_vec();
     Ok(Press {
         uploader: SkinUploader::new(&skin.mesh),

@@ -98,12 +98,6 @@ pub fn on_surface(
     Ok(d)
 }
 
-/// The median of `values` (`None` when empty).
-pub fn median(mut values: Vec<f64>) -> Option<f64> {
-    values.sort_by(f64::total_cmp);
-    values.get(values.len() / 2).copied()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -2,9 +2,11 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use clem_anatomy::{Scene, builtin_scene, default_cache_root, read_scene};
 use clem_app::material::{MaterialChoice, choose_materials};
+use clem_app::scene_cache::{builtin_scene, default_cache_root};
 use clem_haptics::{DeviceModel, VirtualDeviceConfig};
+use clem_io::read_scene;
+use clem_scene::Scene;
 use clem_sim::script::MAX_DURATION_S;
 use clem_sim::{
     HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_driven, run_headless,
@@ -286,7 +288,7 @@ fn run_driven_cli(
     let (scene, label) =
         load_scene(crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref())?;
     let skin_point = scene
-        .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
+        .landmark(clem_scene::landmark::INSERTION_SITE)
         .context("the scene has no insertion_site landmark to place the device in front of")?;
     let origin = skin_point - clem_app::device::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
     if args.device_model != DeviceModel::Touch {

@@ -13,7 +13,7 @@ use crate::plot::{
     register_font, tick_label, write_via_temp,
 };
 use anyhow::{Result, anyhow, bail};
-use clem_anatomy::TissueRole;
+use clem_scene::TissueRole;
 use clem_sim::{ToolMode, TraceEvent, TraceRow, read_trace};
 use plotters::prelude::*;
 use std::path::Path;

@@ -3,8 +3,8 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use clem_anatomy::Scene;
 use clem_geom::DVec3;
+use clem_scene::Scene;
 use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene, VeinWall};
 use std::path::PathBuf;
 

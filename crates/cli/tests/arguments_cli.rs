@@ -166,3 +166,12 @@ fn required_errors_name_every_alternative() {
     assert_eq!(r.code, 0, "{}", r.stderr);
     assert!(r.stdout.starts_with("r_mm,weight\n"));
 }
+
+#[test]
+fn the_bench_data_folder_is_found_at_run_time_and_a_missing_one_named() {
+    // Refused before any benchmark runs: one line naming the folder.
+    fails(
+        &["bench", "--quick", "--data", "/nonexistent/shared-data"],
+        &["--data", "/nonexistent/shared-data", "not a folder"],
+    );
+}

@@ -471,7 +471,14 @@ fn deform_errors() {
 
 #[test]
 fn bench_quick_json_has_every_figure() {
-    let v = json(&clem(&["bench", "--quick", "--json"]));
+    // The data folder named, as the test finds it: the bench's own search (beside the
+    // checkout the binary was built in) misses it when the target folder lies elsewhere.
+    let data = shared("").map(|p| p.display().to_string());
+    let mut args = vec!["bench", "--quick", "--json"];
+    if let Some(d) = &data {
+        args.extend(["--data", d]);
+    }
+    let v = json(&clem(&args));
     let d = v["deformer"].as_array().unwrap();
     assert_eq!(d.len(), 3);
     for row in d {
@@ -498,30 +505,49 @@ fn bench_quick_json_has_every_figure() {
         }
     }
     let fit = v["fit"].as_object().unwrap();
-    for k in ["clem_1000_samples_ms", "continuum_1000_samples_ms"] {
+    for k in ["clem_ms", "continuum_ms"] {
         assert!(
             fit[k].as_f64().is_some_and(|t| t > 0.0),
             "fit lacks {k}: {fit:?}"
         );
     }
     assert_eq!(fit["samples_used"], 1000);
-    // The scan figures need the Torso mesh: null (with the reason) only when it is absent.
-    let torso = shared("meshes/Torso.obj").is_some();
-    for k in ["scan_profile_torso_mesh_ms", "scan_profile_torso_cloud_ms"] {
-        let figure = fit
-            .get(k)
-            .unwrap_or_else(|| panic!("fit lacks {k}: {fit:?}"));
-        if torso {
-            assert!(figure.as_f64().is_some_and(|t| t > 0.0), "{k}: {fit:?}");
-        } else {
-            assert!(figure.is_null(), "{k}: {fit:?}");
+    // The scan figures need the Torso mesh: absent (with the reason) only when it is.
+    let scan = v["scan"].as_object().unwrap();
+    if shared("meshes/Torso.obj").is_some() {
+        assert!(scan["skipped"].is_null(), "{scan:?}");
+        for k in ["mesh_ms", "cloud_ms"] {
+            assert!(scan[k].as_f64().is_some_and(|t| t > 0.0), "{k}: {scan:?}");
         }
-    }
-    if torso {
-        assert!(fit["torso_skipped"].is_null(), "{fit:?}");
-        assert!(fit["scan_mesh_measurements"].as_u64().unwrap() > 1000);
-        assert!(fit["scan_cloud_measurements"].as_u64().unwrap() > 1000);
+        assert!(scan["mesh_measurements"].as_u64().unwrap() > 1000);
+        assert!(scan["cloud_measurements"].as_u64().unwrap() > 1000);
     } else {
-        assert!(fit["torso_skipped"].as_str().unwrap().contains("Torso.obj"));
+        assert!(scan["skipped"].as_str().unwrap().contains("Torso.obj"));
+        assert!(scan.get("mesh_ms").is_none(), "{scan:?}");
     }
+    let mesh = &v["mesh"];
+    if shared("ct/popi-thorax-00").is_some() {
+        assert!(
+            mesh["parallel_ms"].as_f64().is_some_and(|t| t > 0.0),
+            "{mesh}"
+        );
+        assert!(mesh["triangles"].as_u64().unwrap() > 100_000, "{mesh}");
+    } else {
+        assert!(mesh["skipped"].as_str().is_some(), "{mesh}");
+    }
+    let servo = v["servo"].as_array().unwrap();
+    assert_eq!(servo.len(), 2);
+    for row in servo {
+        assert!(row["ticks"].as_u64().unwrap() > 1000, "{row}");
+    }
+    let render = v["render"].as_array().unwrap();
+    assert_eq!(render.len(), 2);
+    for row in render {
+        assert!(
+            row["fps"].as_f64().is_some() || row["skipped"].as_str().is_some(),
+            "{row}"
+        );
+    }
+    assert_eq!(v["ultrasound"].as_array().unwrap().len(), 2);
+    assert!(v["patient"]["median_ms"].as_f64().is_some_and(|t| t > 0.0));
 }

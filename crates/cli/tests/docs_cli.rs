@@ -5,7 +5,7 @@
 
 mod common;
 
-use clem_anatomy::TissueRole;
+use clem_scene::TissueRole;
 use clem_sim::NeedleModel;
 use clem_sim::script::{
     APPROACH_MM, DWELL_S, MAX_DEPTH_MM, MAX_ENTRY_FROM_SKIN_MM, MAX_SPEED_MM_S, MIN_SPEED_MM_S,

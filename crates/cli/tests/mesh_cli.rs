@@ -190,7 +190,7 @@ fn contrast_ct_scene_with_a_label_mask() {
         serde_json::json!([40.0, -150.0, 785.6])
     );
     assert!(v["landmarks"]["artery_target"].is_array());
-    let read = clem_anatomy::read_scene(&scene).unwrap();
+    let read = clem_io::read_scene(&scene).unwrap();
     assert_eq!(read.tissues.len(), roles.len());
 }
 

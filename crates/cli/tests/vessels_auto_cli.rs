@@ -57,7 +57,7 @@ fn check_side(ct: &std::path::Path, side: &str) {
         started.elapsed().as_secs_f64(),
         made["vessels"]
     );
-    for name in clem_anatomy::scene::landmark::ALL {
+    for name in clem_scene::landmark::ALL {
         assert!(made["landmarks"][name].is_array(), "{name} missing: {made}");
     }
     // The right side is at negative x, the left at positive x.
@@ -67,15 +67,12 @@ fn check_side(ct: &std::path::Path, side: &str) {
     assert!(sign * (vein_target - midline) > 20.0, "{made}");
 
     // Measured on the meshes the scene holds.
-    let scene = clem_anatomy::read_scene(&scene_dir).unwrap();
+    let scene = clem_io::read_scene(&scene_dir).unwrap();
     let caster =
         |role| RayCaster::new(&scene.tissue(role).expect("tissue in the scene").mesh).unwrap();
-    let bone = caster(clem_anatomy::TissueRole::Bone);
-    let lung = caster(clem_anatomy::TissueRole::Lung);
-    for role in [
-        clem_anatomy::TissueRole::Vein,
-        clem_anatomy::TissueRole::Artery,
-    ] {
+    let bone = caster(clem_scene::TissueRole::Bone);
+    let lung = caster(clem_scene::TissueRole::Lung);
+    for role in [clem_scene::TissueRole::Vein, clem_scene::TissueRole::Artery] {
         let vessel = &scene.tissue(role).unwrap().mesh;
         let to_bone = least_distance(vessel, &bone, 20.0);
         let to_lung = least_distance(vessel, &lung, 20.0);

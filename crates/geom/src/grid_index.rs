@@ -4,10 +4,12 @@ use crate::GeomError;
 use glam::DVec3;
 use rustc_hash::FxHashMap;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Buckets points into cubic cells of side `cell_mm`, stored as one array sorted by cell (the
 /// indices and a copy of the points, so a cell is scanned contiguously) with a range per
-/// occupied cell.
+/// occupied cell. The points in their own order are shared with the caller when it hands over
+/// an `Arc` (a mesh's [`crate::TriMesh::shared_positions`]), not copied.
 ///
 /// A query for all points within `r` of `c` looks up the cells of the `(2⌈r/cell⌉+1)³` block
 /// around `c` that the sphere reaches and tests only the points in them, so with `cell` a
@@ -21,19 +23,20 @@ pub struct SpatialGrid {
     order: Vec<u32>,
     /// `points[order[k]]`, in the same order.
     sorted: Vec<DVec3>,
-    points: Vec<DVec3>,
+    points: Arc<[DVec3]>,
 }
 
 impl SpatialGrid {
-    /// Indexes `points` (mm) with cells of side `cell_mm`.
-    pub fn new(points: &[DVec3], cell_mm: f64) -> Result<Self, GeomError> {
+    /// Indexes `points` (mm) with cells of side `cell_mm`; a slice is copied, an `Arc` shared.
+    pub fn new(points: impl Into<Arc<[DVec3]>>, cell_mm: f64) -> Result<Self, GeomError> {
+        let points: Arc<[DVec3]> = points.into();
         if !(cell_mm.is_finite() && cell_mm > 0.0) {
             return Err(GeomError::BadLength {
                 name: "spatial grid cell size",
                 value: cell_mm,
             });
         }
-        crate::error::check_points(points)?;
+        crate::error::check_points(&points)?;
         let mut keyed: Vec<([i32; 3], u32)> = points
             .iter()
             .enumerate()
@@ -55,7 +58,7 @@ impl SpatialGrid {
             cells,
             sorted: order.iter().map(|&i| points[i as usize]).collect(),
             order,
-            points: points.to_vec(),
+            points,
         })
     }
 
@@ -64,8 +67,8 @@ impl SpatialGrid {
         self.cell_mm
     }
 
-    /// The indexed points, mm.
-    pub fn points(&self) -> &[DVec3] {
+    /// The indexed points, mm, in their own order (shared).
+    pub fn points(&self) -> &Arc<[DVec3]> {
         &self.points
     }
 
@@ -221,7 +224,7 @@ mod tests {
                 next() * 10.0,
             ));
         }
-        let grid = SpatialGrid::new(&points, 7.0).unwrap();
+        let grid = SpatialGrid::new(points.as_slice(), 7.0).unwrap();
         for k in 0..50 {
             let c = points[k * 37];
             for r in [0.0, 3.0, 7.0, 15.0, 40.0] {
@@ -254,15 +257,17 @@ mod tests {
 
     #[test]
     fn refuses_bad_cell_and_handles_bad_queries() {
-        assert!(SpatialGrid::new(&[DVec3::ZERO], 0.0).is_err());
-        assert!(SpatialGrid::new(&[DVec3::ZERO], f64::NAN).is_err());
-        let g = SpatialGrid::new(&[DVec3::ZERO], 1.0).unwrap();
+        assert!(SpatialGrid::new([DVec3::ZERO].as_slice(), 0.0).is_err());
+        assert!(SpatialGrid::new([DVec3::ZERO].as_slice(), f64::NAN).is_err());
+        let g = SpatialGrid::new([DVec3::ZERO].as_slice(), 1.0).unwrap();
         let mut out = Vec::new();
         g.within(DVec3::ZERO, f64::NAN, &mut out);
         g.within(DVec3::splat(f64::INFINITY), 1.0, &mut out);
         assert!(out.is_empty());
         assert_eq!(
-            SpatialGrid::new(&[], 1.0).unwrap().nearest(DVec3::ZERO),
+            SpatialGrid::new(Vec::new(), 1.0)
+                .unwrap()
+                .nearest(DVec3::ZERO),
             None
         );
     }

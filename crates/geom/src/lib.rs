@@ -11,6 +11,7 @@ mod error;
 mod grid_index;
 mod mesh;
 mod ray;
+pub mod timing;
 mod volume;
 
 pub use error::GeomError;

@@ -2,16 +2,23 @@
 
 use crate::GeomError;
 use glam::DVec3;
+use std::sync::Arc;
 
 /// An indexed triangle mesh in millimetres.
 ///
 /// Invariants (checked by [`TriMesh::new`]): every coordinate is finite, every triangle index
 /// names an existing vertex, and the vertex count fits in a `u32`. A mesh may have no faces
 /// (a point set); callers that need faces check [`TriMesh::require_faces`].
+///
+/// A mesh never changes once built, and its two arrays are shared: a clone, or a copy of a
+/// scene, costs two reference counts, not the mesh. So the trainer holds one skin mesh, read
+/// by the scene, the needle's ray casts, the deformer's rest shape
+/// ([`TriMesh::shared_positions`]) and the renderer's normals ([`TriMesh::shared_triangles`]),
+/// on every thread; [`TriMesh::with_positions`] (a deformed shape) shares the triangles.
 #[derive(Debug, Clone, PartialEq)]
 pub struct TriMesh {
-    positions: Vec<DVec3>,
-    triangles: Vec<[u32; 3]>,
+    positions: Arc<[DVec3]>,
+    triangles: Arc<[[u32; 3]]>,
 }
 
 /// Vertex-to-vertex adjacency through mesh edges, in compressed rows: the neighbours of
@@ -63,8 +70,8 @@ impl TriMesh {
             }
         }
         Ok(Self {
-            positions,
-            triangles,
+            positions: positions.into(),
+            triangles: triangles.into(),
         })
     }
 
@@ -114,6 +121,16 @@ impl TriMesh {
         &self.triangles
     }
 
+    /// The positions themselves, shared: a holder of this clone reads the mesh's own array.
+    pub fn shared_positions(&self) -> &Arc<[DVec3]> {
+        &self.positions
+    }
+
+    /// The triangles themselves, shared (see [`TriMesh::shared_positions`]).
+    pub fn shared_triangles(&self) -> &Arc<[[u32; 3]]> {
+        &self.triangles
+    }
+
     /// Number of vertices.
     pub fn vertex_count(&self) -> usize {
         self.positions.len()
@@ -124,12 +141,14 @@ impl TriMesh {
         self.triangles.len()
     }
 
-    /// Takes the mesh apart into positions and triangles.
+    /// The mesh's positions and triangles as arrays of one's own (a copy: the mesh's are
+    /// shared).
     pub fn into_parts(self) -> (Vec<DVec3>, Vec<[u32; 3]>) {
-        (self.positions, self.triangles)
+        (self.positions.to_vec(), self.triangles.to_vec())
     }
 
-    /// The same faces with new vertex positions (same count), e.g. a deformed shape.
+    /// The same faces with new vertex positions (same count), e.g. a deformed shape; the
+    /// triangles are shared with this mesh.
     pub fn with_positions(&self, positions: Vec<DVec3>) -> Result<Self, GeomError> {
         if positions.len() != self.positions.len() {
             return Err(GeomError::VertexCountMismatch {
@@ -137,7 +156,11 @@ impl TriMesh {
                 got: positions.len(),
             });
         }
-        Self::new(positions, self.triangles.clone())
+        crate::error::check_points(&positions)?;
+        Ok(Self {
+            positions: positions.into(),
+            triangles: Arc::clone(&self.triangles),
+        })
     }
 
     /// Errors with [`GeomError::NoFaces`] when the mesh has no triangles.
@@ -179,7 +202,7 @@ impl TriMesh {
     /// triangles only). Their side follows the winding: counter-clockwise faces point out.
     pub fn vertex_normals(&self) -> Vec<DVec3> {
         let mut normals = vec![DVec3::ZERO; self.positions.len()];
-        for t in &self.triangles {
+        for t in self.triangles.iter() {
             let n = self.triangle_cross(t);
             for &v in t {
                 normals[v as usize] += n;
@@ -195,7 +218,7 @@ impl TriMesh {
     /// They sum to the mesh area.
     pub fn vertex_areas_mm2(&self) -> Vec<f64> {
         let mut areas = vec![0.0; self.positions.len()];
-        for t in &self.triangles {
+        for t in self.triangles.iter() {
             let third = self.triangle_cross(t).length() / 6.0;
             for &v in t {
                 areas[v as usize] += third;
@@ -208,7 +231,7 @@ impl TriMesh {
     pub fn adjacency(&self) -> Adjacency {
         let n = self.positions.len();
         let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(self.triangles.len() * 6);
-        for t in &self.triangles {
+        for t in self.triangles.iter() {
             for k in 0..3 {
                 let (a, b) = (t[k], t[(k + 1) % 3]);
                 if a != b {
@@ -246,7 +269,7 @@ impl TriMesh {
         // Fits: TriMesh indices are u32.
         let mut parent: Vec<u32> = (0..self.positions.len() as u32).collect();
         let mut used = vec![false; self.positions.len()];
-        for t in &self.triangles {
+        for t in self.triangles.iter() {
             let a = root(&mut parent, t[0]);
             for &v in &t[1..] {
                 let b = root(&mut parent, v);

@@ -100,7 +100,7 @@ impl Histogram {
 }
 
 /// A summary of a servo run. All times in µs; copyable, so it crosses threads through a slot.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct ServoStats {
     /// Ticks run.
     pub ticks: u64,

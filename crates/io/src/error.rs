@@ -1,6 +1,7 @@
 //! The one error type of `clem-io`.
 
 use clem_geom::{GeomError, VolumeError};
+use clem_scene::SceneError;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 
@@ -141,6 +142,15 @@ pub enum IoError {
         /// What was declared and what the limit is.
         reason: String,
     },
+    /// A scene folder's `scene.toml` is not a valid scene description: malformed TOML, an
+    /// unknown role or field, a bad frame, name, mesh path, colour, opacity or landmark.
+    #[error("{}: {source}", .path.display())]
+    Scene {
+        /// The `scene.toml` file.
+        path: PathBuf,
+        /// What is wrong with it.
+        source: SceneError,
+    },
     /// The file parsed, but its geometry makes no valid volume (zero spacing, a non-finite
     /// or non-orthonormal orientation).
     #[error("{}: {source}", .path.display())]
@@ -213,6 +223,7 @@ impl IoError {
             | Self::Series { path, .. }
             | Self::UnsupportedTransferSyntax { path, .. }
             | Self::TooLarge { path, .. }
+            | Self::Scene { path, .. }
             | Self::InvalidVolume { path, .. } => path,
         }
     }

@@ -23,6 +23,29 @@ pub(crate) fn open_regular(path: &Path) -> Result<(File, u64), IoError> {
     Ok((file, meta.len()))
 }
 
+/// A TOML file's text: a regular file of at most `max_bytes`, UTF-8; `too_large(size)` is the
+/// error for a bigger one.
+pub(crate) fn read_toml_text(
+    path: &Path,
+    max_bytes: u64,
+    too_large: impl FnOnce(u64) -> IoError,
+) -> Result<String, IoError> {
+    let (file, len) = open_regular(path)?;
+    if len > max_bytes {
+        return Err(too_large(len));
+    }
+    let mut bytes = Vec::new();
+    io::Read::read_to_end(&mut io::Read::take(file, max_bytes + 1), &mut bytes)
+        .map_err(|e| IoError::read(path, e))?;
+    String::from_utf8(bytes).map_err(|e| {
+        IoError::parse(
+            path,
+            "TOML",
+            format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
+        )
+    })
+}
+
 /// Calls `each(line_number, line)` for every line of a text file, numbered from 1. Bytes that
 /// are not UTF-8 (names and comments may hold any) are replaced, so keywords and numbers,
 /// which are ASCII, still parse.

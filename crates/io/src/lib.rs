@@ -10,6 +10,9 @@
 //! Parameter files: [`read_params`] and [`save_param_set`] for named sets of fitted
 //! deformation parameters ([`ParamFile`], [`ParamSet`], [`ParamModel`]) in TOML.
 //!
+//! Scene folders: [`read_scene`] and [`write_scene`] for a folder with `scene.toml` (described
+//! by `clem-scene`'s `SceneFile`) and one mesh per tissue.
+//!
 //! Every failure is an [`IoError`] whose message is one line naming the file and the problem;
 //! malformed, truncated or hostile files are refused, never panicked on, and header counts are
 //! checked against the file size before anything is allocated for them. Writes go to a
@@ -21,6 +24,7 @@ mod label_table;
 mod mesh;
 mod params;
 mod profile_csv;
+mod scene_dir;
 mod volume;
 
 pub use error::IoError;
@@ -28,6 +32,7 @@ pub use label_table::{LabelEntry, label_table_beside, read_label_table, write_it
 pub use mesh::{MeshFormat, read_mesh, read_points, write_mesh};
 pub use params::{ParamFile, ParamModel, ParamSet, SetMaterial, read_params, save_param_set};
 pub use profile_csv::read_profile_csv;
+pub use scene_dir::{read_scene, write_scene};
 pub use volume::{
     CtVolume, FILL_HU, MAX_VOXELS, SeriesInfo, list_dicom_series, read_dicom_series, read_nifti,
 };

@@ -38,10 +38,10 @@
 //! the file atomically; comments in a file it rewrites are not kept.
 
 use crate::IoError;
-use crate::file::{open_regular, write_atomically};
+use crate::file::{read_toml_text, write_atomically};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::io::{self, Read, Write};
+use std::io::{self, Write};
 use std::path::{Path, PathBuf};
 
 /// The largest parameter file read, bytes; a real one is a few hundred bytes per set.
@@ -225,22 +225,10 @@ pub fn save_param_set(path: &Path, name: &str, set: &ParamSet) -> Result<(), IoE
 
 /// The file's text, refusing folders, huge files and text that is not UTF-8.
 fn read_text(path: &Path) -> Result<String, IoError> {
-    let (file, len) = open_regular(path)?;
-    if len > MAX_FILE_BYTES {
-        return Err(IoError::params(
+    read_toml_text(path, MAX_FILE_BYTES, |len| {
+        IoError::params(
             path,
             format!("{len} bytes is too large for a parameter file (at most {MAX_FILE_BYTES})"),
-        ));
-    }
-    let mut bytes = Vec::new();
-    file.take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(|e| IoError::read(path, e))?;
-    String::from_utf8(bytes).map_err(|e| {
-        IoError::parse(
-            path,
-            "TOML",
-            format!("not UTF-8 text (byte {})", e.utf8_error().valid_up_to()),
         )
     })
 }

@@ -2,6 +2,7 @@
 
 use crate::profile::Profile;
 use clem_geom::{DVec3, GeomError, SpatialGrid};
+use std::sync::Arc;
 
 /// Spatial grid cells per profile radius.
 const CELLS_PER_RADIUS: f64 = 3.0;
@@ -58,7 +59,7 @@ fn deform_slice<P: Profile>(rest: &[DVec3], profile: &P, contacts: &[Contact], o
     }
 }
 
-/// Eq. 17 for one vertex (see [`deform_slice`] for the definition).
+/// Eq. 17 for one vertex (see `deform_slice` (private) for the definition).
 pub fn deformed_position<P: Profile>(rest: DVec3, profile: &P, contacts: &[Contact]) -> DVec3 {
     let mut out = [DVec3::ZERO];
     deform_slice(&[rest], profile, contacts, &mut out);
@@ -80,7 +81,7 @@ pub fn deform_brute_force<P: Profile>(
 ///
 /// This is the obvious per-frame alternative to [`Deformer`] and its speed baseline: one pass
 /// over every vertex, each tested against R before its weight is evaluated. It computes the
-/// same expression as [`deform_slice`] vertex by vertex, so the results are equal (they can
+/// same expression as `deform_slice` vertex by vertex, so the results are equal (they can
 /// differ only in the sign of a zero offset).
 pub fn deform_brute_force_into<P: Profile>(
     rest: &[DVec3],
@@ -123,16 +124,19 @@ pub struct Deformer<P: Profile> {
 }
 
 impl<P: Profile> Deformer<P> {
-    /// Indexes the rest positions (mm) for the profile's radius.
-    pub fn new(rest: &[DVec3], profile: P) -> Result<Self, GeomError> {
+    /// Indexes the rest positions (mm) for the profile's radius. A slice is copied; an `Arc`
+    /// (a mesh's [`TriMesh::shared_positions`](clem_geom::TriMesh::shared_positions)) is
+    /// shared, so the rest shape is the mesh's own array.
+    pub fn new(rest: impl Into<Arc<[DVec3]>>, profile: P) -> Result<Self, GeomError> {
         // Cells of R/3: the cells a query visits overhang its sphere by little, and there are
         // still few of them to look up.
         let cell = profile.radius_mm() / CELLS_PER_RADIUS;
         let index = SpatialGrid::new(rest, cell)?;
+        let current = index.points().to_vec();
         Ok(Self {
             profile,
             index,
-            current: rest.to_vec(),
+            current,
             displaced: Vec::new(),
             changed: Vec::new(),
             in_range: Vec::new(),
@@ -151,8 +155,10 @@ impl<P: Profile> Deformer<P> {
     /// [`Deformer::apply`].
     pub fn set_profile(&mut self, profile: P) -> Result<(), GeomError> {
         if profile.radius_mm() != self.profile.radius_mm() {
-            self.index =
-                SpatialGrid::new(self.index.points(), profile.radius_mm() / CELLS_PER_RADIUS)?;
+            self.index = SpatialGrid::new(
+                Arc::clone(self.index.points()),
+                profile.radius_mm() / CELLS_PER_RADIUS,
+            )?;
         }
         self.profile = profile;
         Ok(())
@@ -181,7 +187,7 @@ impl<P: Profile> Deformer<P> {
         self.apply_many(&[])
     }
 
-    /// Deforms for several simultaneous contacts (superposed, see [`deform_slice`]) and
+    /// Deforms for several simultaneous contacts (superposed, see `deform_slice`) and
     /// returns the vertices whose position may have changed since the last call: those in range
     /// of a contact now, then those that were displaced before and are now out of range. No
     /// repeats, in no particular order.

@@ -494,18 +494,6 @@ fn summarise(
 mod tests {
     use super::*;
 
-    /// A deterministic stand-in for Gaussian noise: the sum of four uniforms, scaled to unit
-    /// variance.
-    fn noise(seed: &mut u64) -> f64 {
-        let mut uniform = || {
-            *seed = seed
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
-        (uniform() + uniform() + uniform() + uniform()) * 3f64.sqrt()
-    }
-
     fn synthetic(profile: &dyn Profile, sigma: f64, n: usize, seed: u64) -> Vec<ProfileSample> {
         let mut s = seed;
         (0..n)
@@ -513,7 +501,7 @@ mod tests {
                 let r = 15.0 * k as f64 / (n - 1) as f64;
                 ProfileSample {
                     r_mm: r,
-                    weight: profile.weight(r) + sigma * noise(&mut s),
+                    weight: profile.weight(r) + sigma * crate::bench::noise(&mut s),
                 }
             })
             .collect()

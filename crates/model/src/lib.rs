@@ -43,6 +43,7 @@
 //! [`ContinuumProfile`] holds it; it gives the haptic stiffness from the same parameters as the
 //! shape.
 
+pub mod bench;
 pub mod deform;
 mod exp;
 pub mod fit;

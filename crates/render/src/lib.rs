@@ -40,11 +40,14 @@
 
 pub mod camera;
 mod error;
+mod frame;
 pub mod material;
 mod mesh;
 pub mod normals;
 pub mod offscreen;
 pub mod oit;
+mod passes;
+mod pipelines;
 pub mod primitives;
 pub mod quality;
 mod renderer;
@@ -54,14 +57,13 @@ mod targets;
 
 pub use camera::{Camera, ViewPreset};
 pub use error::RenderError;
+pub use frame::{DEFAULT_EYE_SEPARATION_MM, FrameDesc, FrameStats};
 pub use material::Material;
 pub use mesh::MeshHandle;
 pub use normals::VertexNormals;
 pub use offscreen::{FrameTiming, HeadlessGpu, OffscreenRenderer, headless_gpu, save_png};
 pub use quality::{Quality, QualityChoice, is_cpu_adapter};
-pub use renderer::{
-    DEFAULT_EYE_SEPARATION_MM, FrameDesc, FrameStats, OutputTexture, Renderer, RendererOptions,
-};
+pub use renderer::{OutputTexture, Renderer, RendererOptions};
 pub use skin_upload::{RUN_GAP, SkinUploader, UploadStats};
 pub use stereo::{Eye, EyeView, StereoMode, StereoRig};
 

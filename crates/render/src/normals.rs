@@ -3,6 +3,7 @@
 use clem_geom::TriMesh;
 use glam::DVec3;
 use std::ops::Range;
+use std::sync::Arc;
 
 /// Vertex-to-triangle incidence of one mesh, to recompute area-weighted normals (the same as
 /// [`TriMesh::vertex_normals`]) for only the vertices a deformation touched.
@@ -12,7 +13,8 @@ use std::ops::Range;
 /// them, [`VertexNormals::normals_in_range`] computes them from the current positions.
 #[derive(Debug, Clone)]
 pub struct VertexNormals {
-    triangles: Vec<[u32; 3]>,
+    /// The mesh's own triangles, shared.
+    triangles: Arc<[[u32; 3]]>,
     offsets: Vec<usize>,
     incident: Vec<u32>,
 }
@@ -21,9 +23,9 @@ impl VertexNormals {
     /// Builds the incidence of `mesh`.
     pub fn new(mesh: &TriMesh) -> Self {
         let n = mesh.vertex_count();
-        let triangles = mesh.triangles().to_vec();
+        let triangles = Arc::clone(mesh.shared_triangles());
         let mut offsets = vec![0usize; n + 1];
-        for t in &triangles {
+        for t in triangles.iter() {
             for &v in t {
                 offsets[v as usize + 1] += 1;
             }

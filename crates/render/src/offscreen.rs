@@ -1,8 +1,9 @@
 //! Headless rendering: a device of its own, frames captured to images, frame timing.
 
 use crate::RenderError;
+use crate::frame::{FrameDesc, FrameStats};
 use crate::quality::{Quality, QualityChoice};
-use crate::renderer::{FrameDesc, FrameStats, OutputTexture, Renderer, RendererOptions};
+use crate::renderer::{OutputTexture, Renderer, RendererOptions};
 use image::RgbaImage;
 use std::path::Path;
 use std::time::{Duration, Instant};

@@ -19,7 +19,7 @@
 //! with the view depth `z` mapped so that the scene's near..far range spans 0..200 units
 //! (the renderer fits near and far to the scene each frame), so nearer layers dominate.
 
-use crate::mesh;
+use crate::pipelines::{self, PipelineSpec};
 
 /// Format of the accumulation target: premultiplied colour and alpha sums.
 pub const ACCUM_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
@@ -68,43 +68,26 @@ pub(crate) fn composite_blend() -> wgpu::BlendState {
     }
 }
 
-/// The accumulation pipeline: the mesh vertex shader, `fs_transparent`, depth test without write.
+/// The accumulation pipeline: the mesh vertex shader, `fs_transparent`, both faces, depth
+/// test without write.
 pub(crate) fn transparent_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     module: &wgpu::ShaderModule,
-    depth_format: wgpu::TextureFormat,
     samples: u32,
 ) -> wgpu::RenderPipeline {
-    let buffers = [Some(mesh::vertex_layout())];
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("clem transparent (OIT accumulation)"),
-        layout: Some(layout),
-        vertex: wgpu::VertexState {
+    pipelines::build(
+        device,
+        &PipelineSpec {
+            label: "clem transparent (OIT accumulation)",
+            layout,
             module,
-            entry_point: Some("vs_main"),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
-            buffers: &buffers,
-        },
-        primitive: wgpu::PrimitiveState {
-            cull_mode: None,
-            ..wgpu::PrimitiveState::default()
-        },
-        depth_stencil: Some(wgpu::DepthStencilState {
-            format: depth_format,
-            depth_write_enabled: Some(false),
-            depth_compare: Some(wgpu::CompareFunction::Greater),
-            stencil: wgpu::StencilState::default(),
-            bias: wgpu::DepthBiasState::default(),
-        }),
-        multisample: wgpu::MultisampleState {
-            count: samples,
-            ..wgpu::MultisampleState::default()
-        },
-        fragment: Some(wgpu::FragmentState {
-            module,
-            entry_point: Some("fs_transparent"),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            vertex_entry: "vs_main",
+            fragment_entry: "fs_transparent",
+            mesh_vertices: true,
+            cull_back_faces: false,
+            depth_write: Some(false),
+            samples,
             targets: &[
                 Some(wgpu::ColorTargetState {
                     format: ACCUM_FORMAT,
@@ -117,28 +100,17 @@ pub(crate) fn transparent_pipeline(
                     write_mask: wgpu::ColorWrites::ALL,
                 }),
             ],
-        }),
-        multiview_mask: None,
-        cache: None,
-    })
+        },
+    )
 }
 
 /// The bind group layout of the composite pass: the resolved accumulation and revealage.
 pub(crate) fn composite_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
-    let texture = |binding| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::FRAGMENT,
-        ty: wgpu::BindingType::Texture {
-            sample_type: wgpu::TextureSampleType::Float { filterable: false },
-            view_dimension: wgpu::TextureViewDimension::D2,
-            multisampled: false,
-        },
-        count: None,
-    };
-    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("clem OIT composite"),
-        entries: &[texture(0), texture(1)],
-    })
+    pipelines::bind_group_layout(
+        device,
+        "clem OIT composite",
+        &[pipelines::texture_entry(0), pipelines::texture_entry(1)],
+    )
 }
 
 /// The composite pipeline: a full-screen triangle blending the average transparent colour
@@ -149,34 +121,16 @@ pub(crate) fn composite_pipeline(
     colour_format: wgpu::TextureFormat,
 ) -> wgpu::RenderPipeline {
     let module = device.create_shader_module(wgpu::include_wgsl!("shaders/composite.wgsl"));
-    let layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("clem OIT composite"),
-        bind_group_layouts: &[Some(bind_group_layout)],
-        immediate_size: 0,
-    });
-    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-        label: Some("clem OIT composite"),
-        layout: Some(&layout),
-        vertex: wgpu::VertexState {
-            module: &module,
-            entry_point: Some("vs_fullscreen"),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
-            buffers: &[],
+    pipelines::fullscreen(
+        device,
+        "clem OIT composite",
+        &module,
+        "fs_composite",
+        bind_group_layout,
+        wgpu::ColorTargetState {
+            format: colour_format,
+            blend: Some(composite_blend()),
+            write_mask: wgpu::ColorWrites::ALL,
         },
-        primitive: wgpu::PrimitiveState::default(),
-        depth_stencil: None,
-        multisample: wgpu::MultisampleState::default(),
-        fragment: Some(wgpu::FragmentState {
-            module: &module,
-            entry_point: Some("fs_composite"),
-            compilation_options: wgpu::PipelineCompilationOptions::default(),
-            targets: &[Some(wgpu::ColorTargetState {
-                format: colour_format,
-                blend: Some(composite_blend()),
-                write_mask: wgpu::ColorWrites::ALL,
-            })],
-        }),
-        multiview_mask: None,
-        cache: None,
-    })
+    )
 }

@@ -5,7 +5,7 @@ use thiserror::Error;
 pub enum SimError {
     /// The scene is unusable (e.g. it has no skin).
     #[error(transparent)]
-    Scene(#[from] clem_anatomy::AnatomyError),
+    Scene(#[from] clem_scene::SceneError),
     /// A mesh could not be indexed.
     #[error("{0}")]
     Geometry(#[from] clem_geom::GeomError),

@@ -11,11 +11,11 @@ use crate::record::{Log, config_hash};
 use crate::script::{MAX_DURATION_S, Script};
 use crate::session::{Session, SessionConfig};
 use crate::trace::{TraceFile, TraceRow};
-use clem_anatomy::Scene;
 use clem_haptics::{
     HapticDevice, SafetyLog, ServoConfig, ServoState, ServoStats, VirtualClock, VirtualDevice,
     VirtualDeviceConfig,
 };
+use clem_scene::Scene;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 

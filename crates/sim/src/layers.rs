@@ -2,8 +2,8 @@
 
 use crate::SimError;
 use crate::tissue::{NeedleModel, priority};
-use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster, RayHit, TriMesh};
+use clem_scene::{Scene, TissueRole};
 
 /// Margin before the entry point where the layer walk starts, mm (outside the skin).
 const START_BACK_MM: f64 = 1.0;

@@ -18,6 +18,7 @@
 //! - [`PlaybackDevice`]: a recorded session's tool states as a device, to watch it again.
 //! - [`trace`]: the per-tick force trace (CSV), the tissue's force beside the device's.
 
+pub mod bench;
 mod error;
 pub mod field;
 pub mod headless;

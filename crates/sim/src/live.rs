@@ -21,12 +21,12 @@ use crate::record::{Header, Record, Recorder};
 use crate::session::{Session, SessionConfig, SkinMechanics, Snapshot};
 use crate::skin_view::SkinView;
 use crate::trace::{TraceRow, Tracer, trace_channel};
-use clem_anatomy::Scene;
 use clem_geom::DVec3;
 use clem_haptics::{
     HapticDevice, SafetyMode, Servo, ServoConfig, ServoCore, ServoHandle, ServoState, ServoStats,
     TickRecord,
 };
+use clem_scene::Scene;
 use crossbeam_channel::{Receiver, Sender};
 use std::path::PathBuf;
 use std::sync::Arc;

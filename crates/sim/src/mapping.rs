@@ -9,7 +9,7 @@
 //! the stiffnesses, so that every contrast is felt below the limits:
 //!
 //! - **the finger**: its scale puts the knee (the skin's stiffness times the depth of the
-//!   stiff layer under [`clavicle_point`](clem_anatomy::scene::landmark::CLAVICLE_POINT)) at
+//!   stiff layer under [`clavicle_point`](clem_scene::landmark::CLAVICLE_POINT)) at
 //!   [`KNEE_FRACTION`] of the peak force, and the bone layer's stiffness is the stiffest the
 //!   device renders ([`Capabilities::max_stiffness_n_per_mm`]), at least the skin's, so that
 //!   the slope past the knee is at least twice the skin's;
@@ -28,8 +28,8 @@
 use crate::palpation::PalpationParams;
 use crate::session::SkinMechanics;
 use crate::tissue::NeedleModel;
-use clem_anatomy::TissueRole;
 use clem_haptics::Capabilities;
+use clem_scene::TissueRole;
 
 /// Where the finger's knee (the bone first met) lies, as a fraction of the device's peak force.
 /// The requirement is at most 0.6; 0.5 leaves room for the damping and the hand's push.
@@ -75,7 +75,7 @@ pub struct HapticMapping {
 
 /// The largest axial force a needle insertion can make with `model`, N: the strongest
 /// membrane's puncture force (the skin's among them) plus the largest cutting force plus the
-/// largest friction over [`NEEDLE_TRAVEL_MM`] of shaft.
+/// largest friction over 40 mm (`NEEDLE_TRAVEL_MM`) of shaft.
 pub fn needle_peak_n(model: &NeedleModel) -> f64 {
     let mut puncture = 0.0f64;
     let mut cutting = 0.0f64;

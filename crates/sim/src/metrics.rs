@@ -18,9 +18,12 @@
 //! rise with the number of needle passes (Mansfield et al., N Engl J Med 1994;331:1735–8),
 //! hence the deductions per attempt and redirection. The weights (15, 5, 10) and the angle
 //! limits (45°, 30°) are chosen, not published: the technique names a direction, not a
-//! tolerance. The notch angle is measured in 3D, where the textbook line must also descend to
-//! the vein, so a correct path on a deep vein can exceed 30° (the generated patients' textbook
-//! paths lose these 20 points at most and still score 80).
+//! tolerance. The notch angle is the needle's heading along the skin: the needle and the
+//! direction to the notch, both projected onto the skin's tangent plane at the entry. Aiming
+//! at the notch is a direction on the chest; the needle must also descend to the vein, which
+//! the angle to the skin measures, so the 3D angle between them would penalise every needle
+//! that reaches a vein (the generated patients' textbook lines lie within 42° of the skin and
+//! 20° of the notch, `clem_anatomy::patient`).
 
 use serde::{Deserialize, Serialize};
 
@@ -75,7 +78,9 @@ pub struct Metrics {
     /// Angle between the needle and the skin surface at the last puncture, degrees (90:
     /// perpendicular).
     pub angle_to_skin_deg: Option<f64>,
-    /// Angle between the needle and the direction from the entry to the sternal notch, degrees.
+    /// The needle's heading off the sternal notch along the skin, degrees: the angle between
+    /// the needle and the direction from the entry to the notch, both projected onto the skin's
+    /// tangent plane at the entry.
     pub angle_to_notch_deg: Option<f64>,
     /// Whether the artery was punctured.
     pub arterial_puncture: bool,

@@ -33,9 +33,9 @@
 
 use crate::layers::{Layers, MAX_DEPTH_MM, TissueIndex};
 use crate::tissue::NeedleModel;
-use clem_anatomy::TissueRole;
 use clem_geom::DVec3;
 use clem_haptics::{AxisConstraintParams, NeedleAxis, NeedleAxisConstraint};
+use clem_scene::TissueRole;
 use glam::DQuat;
 
 /// The needle's direction in the tool frame: the stylus points along its −z axis.
@@ -224,7 +224,7 @@ impl Needle {
     /// Drops the contact held from earlier poses (the servo's safety tripped): a tenting
     /// needle lets go of its contact point and, on the next tick, touches the skin again from
     /// where the tip is then; an inserted needle stays in only if the next pose is within
-    /// [`REACQUIRE_OFF_AXIS_MM`] of its axis, else it is withdrawn.
+    /// 3 mm (`REACQUIRE_OFF_AXIS_MM`) of its axis, else it is withdrawn.
     pub fn restart_contact(&mut self) {
         match self.phase {
             NeedlePhase::Tenting { .. } => self.phase = NeedlePhase::Free,

@@ -107,8 +107,8 @@ impl Palpation {
 }
 
 /// The depth of the stiff layer (the bone less `padding_mm`) under the skin point nearest
-/// `point_mm`, mm; `None` when there is no skin within [`NEAR_MM`] or no bone within
-/// [`BONE_SEARCH_MM`] under it.
+/// `point_mm`, mm; `None` when there is no skin within 25 mm (`NEAR_MM`) or no bone within
+/// 40 mm (`BONE_SEARCH_MM`) under it.
 pub fn bone_layer_depth_mm(index: &TissueIndex, padding_mm: f64, point_mm: DVec3) -> Option<f64> {
     let near = index.skin().nearest_point(point_mm, NEAR_MM)?;
     layer_depth(index, padding_mm, near.point, near.normal)

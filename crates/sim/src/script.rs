@@ -31,9 +31,9 @@
 use crate::SimError;
 use crate::needle::{NEEDLE_AXIS, orientation_for};
 use crate::probe::{ProbePlacement, ProbePlane};
-use clem_anatomy::Scene;
 use clem_geom::{DVec3, RayCaster};
 use clem_haptics::{BUTTON_2, VirtualTarget};
+use clem_scene::Scene;
 use glam::DQuat;
 use serde::Deserialize;
 
@@ -611,9 +611,9 @@ mod tests {
         ];
         Scene {
             name: "box".to_owned(),
-            tissues: vec![clem_anatomy::Tissue::new(
+            tissues: vec![clem_scene::Tissue::new(
                 "skin",
-                clem_anatomy::TissueRole::Skin,
+                clem_scene::TissueRole::Skin,
                 clem_geom::TriMesh::new(p, t).unwrap(),
             )],
             landmarks: vec![

@@ -9,10 +9,10 @@ use crate::metrics::{Metrics, NEAR_MISS_RANGE_MM, Outcome};
 use crate::needle::{Needle, NeedleEvent, NeedlePhase, needle_direction};
 use crate::palpation::{Palpation, PalpationParams, bone_layer_depth_mm};
 use crate::tissue::NeedleModel;
-use clem_anatomy::{Scene, TissueRole, scene::landmark};
 use clem_geom::DVec3;
 use clem_haptics::{AxisConstraintParams, BUTTON_2, Capabilities, SurfaceParams, ToolState};
 use clem_model::{AnyProfile, ContinuumProfile};
+use clem_scene::{Scene, TissueRole, landmark};
 use std::sync::Arc;
 
 /// One tool's skin, from one parameter set: the dent's shape and the force per depth of the
@@ -469,20 +469,50 @@ fn record_event(m: &mut Metrics, e: &NeedleEvent, t: f64, notch: Option<DVec3>) 
     }
 }
 
-/// Angle between the needle and the skin surface, and to the notch, at a puncture or a
-/// redirection.
+/// Angle between the needle and the skin surface, and its heading off the notch along the
+/// skin (both projected onto the tangent plane at the entry; `None` for a needle along the
+/// normal), at a puncture or a redirection.
 fn set_angles(m: &mut Metrics, entry: DVec3, axis: DVec3, normal: DVec3, notch: Option<DVec3>) {
     // The angle to the surface is 90° minus the angle to the (inward) normal.
     let to_normal = axis.angle_between(-normal).to_degrees();
     m.angle_to_skin_deg = Some(90.0 - to_normal);
+    let along_skin = |d: DVec3| (d - normal * d.dot(normal)).try_normalize();
     m.angle_to_notch_deg = notch
-        .and_then(|n| (n - entry).try_normalize())
-        .map(|d| axis.angle_between(d).to_degrees());
+        .and_then(|n| along_skin(n - entry))
+        .zip(along_skin(axis))
+        .map(|(to_notch, heading)| heading.angle_between(to_notch).to_degrees());
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_notch_angle_is_the_heading_along_the_skin() {
+        // Skin facing -y (outward normal), the notch 100 mm along +x in the skin's plane.
+        let (entry, normal, notch) = (DVec3::ZERO, -DVec3::Y, DVec3::new(100.0, 0.0, 0.0));
+        let mut m = Metrics::default();
+        let at = |m: &mut Metrics, axis: DVec3| {
+            set_angles(m, entry, axis.normalize(), normal, Some(notch));
+            (m.angle_to_skin_deg.unwrap(), m.angle_to_notch_deg)
+        };
+        // 40° into the body, heading straight at the notch: 40° to the skin, 0° off the notch
+        // (the 3D angle would be 40°).
+        let (skin, heading) = at(
+            &mut m,
+            DVec3::new(40f64.to_radians().cos(), 40f64.to_radians().sin(), 0.0),
+        );
+        assert!(
+            (skin - 40.0).abs() < 1e-9 && heading.unwrap() < 1e-6,
+            "{skin} {heading:?}"
+        );
+        // Heading 25° off the notch along the skin, whatever the descent.
+        let along = DVec3::new(25f64.to_radians().cos(), 0.0, 25f64.to_radians().sin());
+        let (_, heading) = at(&mut m, along + DVec3::Y * 0.8);
+        assert!((heading.unwrap() - 25.0).abs() < 1e-9, "{heading:?}");
+        // Straight in along the normal: no heading.
+        assert_eq!(at(&mut m, DVec3::Y).1, None);
+    }
 
     #[test]
     fn the_shipped_configuration_is_the_default() {

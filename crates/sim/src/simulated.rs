@@ -16,8 +16,8 @@ use crate::live::LiveClock;
 pub use crate::live::SIMULATED_TICK_S;
 use crate::script::Script;
 use crate::session::SessionConfig;
-use clem_anatomy::Scene;
 use clem_haptics::VirtualClock;
+use clem_scene::Scene;
 
 /// Runs `script` on `scene` on a simulated clock (see the [module docs](self)): the plan, the
 /// limits, the log, the trace and the end (`linger_s` after the outcome, or the plan's end

@@ -16,10 +16,13 @@ pub struct SkinView {
 }
 
 impl SkinView {
-    /// Indexes the skin's rest shape.
+    /// Indexes the skin's rest shape (the mesh's own positions, shared).
     pub fn new(skin: &TriMesh, mechanics: SkinMechanics) -> Result<Self, GeomError> {
         Ok(Self {
-            deformer: Deformer::new(skin.positions(), mechanics.needle.profile)?,
+            deformer: Deformer::new(
+                std::sync::Arc::clone(skin.shared_positions()),
+                mechanics.needle.profile,
+            )?,
             mechanics,
             mode: ToolMode::Needle,
             contact: None,

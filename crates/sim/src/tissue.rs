@@ -21,7 +21,7 @@
 //! | lung (pleura) | 0.6 | 0.25 | 0.1 | 0.005 | parietal pleura |
 //! | bone | ∞ (never) | 3.0 | — | — | stops the needle |
 
-use clem_anatomy::TissueRole;
+use clem_scene::TissueRole;
 
 /// How one tissue resists the needle. Units: N, N/mm.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]

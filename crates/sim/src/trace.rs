@@ -33,9 +33,9 @@
 use crate::SimError;
 use crate::needle::{NeedleEvent, needle_direction};
 use crate::session::{Snapshot, ToolMode};
-use clem_anatomy::TissueRole;
 use clem_geom::DVec3;
 use clem_haptics::{ServoState, ToolState};
+use clem_scene::TissueRole;
 use crossbeam_channel::{Receiver, Sender};
 use std::collections::VecDeque;
 use std::io::{BufRead, BufWriter, Write};

@@ -5,12 +5,13 @@
 //! poses.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
 use clem_geom::DVec3;
 use clem_haptics::{
     Capabilities, DeviceError, HapticDevice, SafetyMode, ServoConfig, ServoCore, ToolState,
 };
+use clem_scene::Scene;
+use clem_scene::landmark;
 use clem_sim::needle::orientation_for;
 use clem_sim::record::Record;
 use clem_sim::{Session, SessionConfig, field::session_field};
@@ -45,7 +46,7 @@ impl<F: FnMut(u64) -> DVec3 + Send> HapticDevice for Poses<F> {
 }
 
 fn scene() -> Scene {
-    builtin_scene(None).unwrap().0
+    builtin_scene().unwrap()
 }
 
 #[test]

@@ -6,13 +6,14 @@
 //! tissue, held by the simulated hand) is stable: the handle's energy does not grow over 10 s.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
 use clem_geom::DVec3;
 use clem_haptics::{
     BUTTON_2, DeviceModel, HandModel, HapticDevice, ServoConfig, ServoCore, TargetSource,
     VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget,
 };
+use clem_scene::Scene;
+use clem_scene::landmark;
 use clem_sim::needle::orientation_for;
 use clem_sim::palpation::bone_layer_depth_mm;
 use clem_sim::{Session, SessionConfig, TraceRow, field::session_field, trace_channel};
@@ -22,7 +23,7 @@ const DT_S: f64 = 1e-3;
 
 fn scene() -> &'static Scene {
     static SCENE: OnceLock<Scene> = OnceLock::new();
-    SCENE.get_or_init(|| builtin_scene(None).unwrap().0)
+    SCENE.get_or_init(|| builtin_scene().unwrap())
 }
 
 /// A hand that holds the stylus on its path (a position-controlled rig: 50 N/mm, critically

@@ -5,14 +5,15 @@
 //! every log ends with its summary (the recorder race of issue 15 item 5), run in a loop.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
 use clem_geom::DVec3;
 use clem_haptics::{
     BUTTON_2, DeviceModel, HapticDevice, TargetSetter, VirtualClock, VirtualDevice,
     VirtualDeviceConfig, VirtualTarget,
 };
 use clem_model::ContinuumProfile;
+use clem_scene::Scene;
+use clem_scene::landmark;
 use clem_sim::needle::orientation_for;
 use clem_sim::{
     LiveClock, LiveOptions, LiveSession, LogTarget, SessionConfig, SkinMechanics, ToolMaterial,
@@ -21,7 +22,7 @@ use clem_sim::{
 use std::time::{Duration, Instant};
 
 fn scene() -> Scene {
-    builtin_scene(None).unwrap().0
+    builtin_scene().unwrap()
 }
 
 /// Where the finger presses: the clavicle point, along the line to the vein target.

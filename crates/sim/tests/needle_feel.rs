@@ -6,13 +6,14 @@
 //! rendered force, the tissue at the tip and the `puncture:` events, per tick).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
-use clem_anatomy::{Scene, TissueRole, builtin_scene};
+use clem_anatomy::builtin_scene;
 use clem_geom::DVec3;
 use clem_haptics::{
     Capabilities, DeviceError, HandModel, HapticDevice, ServoConfig, ServoCore, TargetSource,
     ToolState, VirtualClock, VirtualDevice, VirtualDeviceConfig, VirtualTarget,
 };
+use clem_scene::landmark;
+use clem_scene::{Scene, TissueRole};
 use clem_sim::needle::orientation_for;
 use clem_sim::{Session, SessionConfig, ToolMode, TraceRow, field::session_field, trace_channel};
 use std::sync::OnceLock;
@@ -21,7 +22,7 @@ const DT_S: f64 = 1e-3;
 
 fn scene() -> &'static Scene {
     static SCENE: OnceLock<Scene> = OnceLock::new();
-    SCENE.get_or_init(|| builtin_scene(None).unwrap().0)
+    SCENE.get_or_init(|| builtin_scene().unwrap())
 }
 
 /// The position resolution of a Geomagic Touch, mm (3D Systems' data sheet: > 450 dpi, about

@@ -6,11 +6,11 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::builtin_scene;
-use clem_anatomy::scene::landmark;
 use clem_haptics::{
     BUTTON_2, HapticDevice, ServoConfig, ServoCore, VirtualClock, VirtualDevice,
     VirtualDeviceConfig, VirtualTarget,
 };
+use clem_scene::landmark;
 use clem_sim::needle::orientation_for;
 use clem_sim::record::Record;
 use clem_sim::{Session, SessionConfig, session_field, trace_channel};
@@ -22,7 +22,7 @@ fn the_session_field_ticks_through_insertion_and_palpation_without_allocating() 
         std::hint::black_box(vec![1u8; 16]);
     });
     assert_eq!(one.count_total, 1);
-    let scene = builtin_scene(None).unwrap().0;
+    let scene = builtin_scene().unwrap();
     let entry = scene.landmark(landmark::INSERTION_SITE).unwrap();
     let aim = scene.landmark(landmark::VEIN_TARGET).unwrap();
     let clavicle = scene.landmark(landmark::CLAVICLE_POINT).unwrap();

@@ -4,14 +4,15 @@
 //! depth, time to flashback, near misses).
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
+use clem_scene::Scene;
 use clem_sim::{
     HeadlessOptions, LiveClock, LiveOptions, LiveSession, PlaybackDevice, Script, SessionConfig,
     read_log, run_simulated,
 };
 
 fn scene() -> Scene {
-    builtin_scene(None).unwrap().0
+    builtin_scene().unwrap()
 }
 
 #[test]
@@ -119,7 +120,7 @@ fn a_scripts_probe_steps_are_kept_in_the_log() {
     let (probed, log) = run(&with_probe, "probe.jsonl");
     assert_eq!(probed.to_json()["outcome"], plain.to_json()["outcome"]);
     let site = scene
-        .landmark(clem_anatomy::scene::landmark::INSERTION_SITE)
+        .landmark(clem_scene::landmark::INSERTION_SITE)
         .unwrap();
     assert!(!log.probes.is_empty(), "no probe line in the log");
     let first = log.probes[0];

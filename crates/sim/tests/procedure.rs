@@ -4,19 +4,20 @@
 //! the three textbook paths on generated patients.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::scene::landmark;
 use clem_anatomy::{
-    BUILTIN_SURFACE, PatientOptions, Scene, Side, builtin_scene, generate_patient, patient_scene,
+    BUILTIN_SURFACE, PatientOptions, Side, builtin_scene, generate_patient, patient_scene,
 };
 use clem_geom::DVec3;
 use clem_haptics::{BUTTON_2, ToolState};
+use clem_scene::Scene;
+use clem_scene::landmark;
 use clem_sim::needle::{NeedleEvent, orientation_for};
 use clem_sim::{Outcome, Session, SessionConfig};
 use std::sync::OnceLock;
 
 fn scene() -> &'static Scene {
     static SCENE: OnceLock<Scene> = OnceLock::new();
-    SCENE.get_or_init(|| builtin_scene(None).unwrap().0)
+    SCENE.get_or_init(|| builtin_scene().unwrap())
 }
 
 fn at(name: &str) -> DVec3 {
@@ -118,7 +119,7 @@ fn axial_force_rises_before_the_skin_puncture_and_drops_after() {
         .collect();
     assert_eq!(
         entered.last(),
-        Some(&clem_anatomy::TissueRole::Vein),
+        Some(&clem_scene::TissueRole::Vein),
         "{entered:?}"
     );
     let m = session.metrics();
@@ -282,7 +283,16 @@ fn on_generated_patients_the_vein_path_succeeds_and_the_others_are_complications
                 events(&trace)
             );
             if outcome == Outcome::Success {
-                assert!(m.score() >= 80.0, "patient {seed}: score {}", m.score());
+                // The textbook line loses nothing: within 45° of the skin and 30° of the notch
+                // along it (docs/scoring.md).
+                assert_eq!(
+                    m.score(),
+                    100.0,
+                    "patient {seed}: score {}, {:?}° to the skin, {:?}° off the notch",
+                    m.score(),
+                    m.angle_to_skin_deg,
+                    m.angle_to_notch_deg
+                );
                 assert_eq!(m.attempts, 1);
             }
         }

@@ -3,8 +3,9 @@
 //! servo commands ramped to zero.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
 use clem_haptics::{SafetyMode, Servo, ServoConfig, VirtualDevice, VirtualDeviceConfig};
+use clem_scene::Scene;
 use clem_sim::record::{Header, Record};
 use clem_sim::{
     HeadlessOptions, Recorder, Script, Session, SessionConfig, read_log, run_headless,
@@ -17,7 +18,7 @@ use std::time::{Duration, Instant};
 
 fn scene() -> &'static Scene {
     static SCENE: OnceLock<Scene> = OnceLock::new();
-    SCENE.get_or_init(|| builtin_scene(None).unwrap().0)
+    SCENE.get_or_init(|| builtin_scene().unwrap())
 }
 
 /// The needle from the insertion site towards the vein at `speed_mm_s`, `depth_mm` deep.

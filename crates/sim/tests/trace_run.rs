@@ -4,7 +4,8 @@
 //! cannot be written stops the run with one line naming it.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, builtin_scene};
+use clem_anatomy::builtin_scene;
+use clem_scene::Scene;
 use clem_sim::{
     HeadlessOptions, Script, SessionConfig, TraceEvent, read_log, read_trace, run_headless,
 };
@@ -13,7 +14,7 @@ use std::sync::OnceLock;
 
 fn scene() -> &'static Scene {
     static SCENE: OnceLock<Scene> = OnceLock::new();
-    SCENE.get_or_init(|| builtin_scene(None).unwrap().0)
+    SCENE.get_or_init(|| builtin_scene().unwrap())
 }
 
 /// The needle from the insertion site towards the vein at 20 mm/s, 12 mm deep (through the
@@ -73,7 +74,7 @@ fn every_tick_is_a_row_and_every_logged_event_is_in_the_trace_once_at_its_force(
             logged("skin_contact").count(),
             "run {run}"
         );
-        let skin = TraceEvent::Puncture(clem_anatomy::TissueRole::Skin);
+        let skin = TraceEvent::Puncture(clem_scene::TissueRole::Skin);
         assert_eq!(traced(skin).count(), 1, "run {run}");
         assert_eq!(logged("skin_puncture").count(), 1, "run {run}");
         // "skin_puncture at F N": the trace's tissue force on that row is F.

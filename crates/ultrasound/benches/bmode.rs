@@ -2,12 +2,13 @@
 //! insertion site with the probe pressed 8 mm (the targets: under 10 ms and 30 ms on
 //! a 2-core CPU in release).
 
-use clem_anatomy::{builtin_scene, default_cache_root, scene::landmark};
+use clem_anatomy::builtin_scene;
+use clem_scene::landmark;
 use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn frames(c: &mut Criterion) {
-    let Ok((scene, _)) = builtin_scene(default_cache_root().as_deref()) else {
+    let Ok(scene) = builtin_scene() else {
         eprintln!("skipped: the built-in scene could not be built");
         return;
     };

@@ -1,10 +1,11 @@
 //! Frame times on the built-in phantom (release): `cargo run -p clem-ultrasound --release --example timing`.
 
-use clem_anatomy::{builtin_scene, default_cache_root, scene::landmark};
+use clem_anatomy::builtin_scene;
+use clem_scene::landmark;
 use clem_ultrasound::{UltrasoundScene, bench_frames};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let (scene, _) = builtin_scene(default_cache_root().as_deref())?;
+    let scene = builtin_scene()?;
     let us = UltrasoundScene::new(&scene)?;
     let site = scene
         .landmark(landmark::INSERTION_SITE)

@@ -1,12 +1,13 @@
 //! Writes the short-axis, long-axis, compressed and needle views of the built-in phantom to a
 //! folder (default `.`): `cargo run -p clem-ultrasound --release --example views -- DIR`.
 
-use clem_anatomy::{builtin_scene, default_cache_root, scene::landmark};
+use clem_anatomy::builtin_scene;
+use clem_scene::landmark;
 use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| ".".to_owned());
-    let (scene, _) = builtin_scene(default_cache_root().as_deref())?;
+    let scene = builtin_scene()?;
     for t in &scene.tissues {
         println!(
             "{} {:?} {} tris {:?}",

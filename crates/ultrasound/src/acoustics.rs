@@ -13,7 +13,7 @@
 //! intermediate, blood anechoic (its backscatter is some 30–40 dB below that of soft tissue
 //! at clinical frequencies: Shung, Sigelmann & Reid, IEEE Trans. Biomed. Eng. 23, 1976).
 
-use clem_anatomy::TissueRole;
+use clem_scene::TissueRole;
 
 /// What the beam meets at a point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

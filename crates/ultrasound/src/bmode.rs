@@ -31,8 +31,8 @@ use crate::press::{
 };
 use crate::probe::{PlaneKind, ProbePose, skin_point, tube_frame};
 use crate::speckle::{septa, speckle};
-use clem_anatomy::{Scene, TissueRole};
 use clem_geom::{DVec3, RayCaster, RayHit, TriMesh};
+use clem_scene::{Scene, TissueRole};
 use clem_sim::NeedleModel;
 use clem_sim::layers::{Layers, TissueIndex};
 use rayon::prelude::*;

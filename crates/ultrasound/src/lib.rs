@@ -31,7 +31,7 @@ pub use error::UltrasoundError;
 pub use probe::{PlaneKind, ProbePose};
 
 /// Timing of frames of `size × size` pixels on `scene` at its insertion site (short axis,
-/// 8 mm press): the median over `repeats` frames, ms.
+/// 8 mm press): the median over `repeats` frames (after one warm-up frame), ms.
 pub fn bench_frames(
     scene: &UltrasoundScene,
     at_mm: glam::DVec3,
@@ -50,13 +50,12 @@ pub fn bench_frames(
             ..Imaging::default()
         },
     };
-    let mut times = Vec::with_capacity(repeats.max(1));
-    for _ in 0..repeats.max(1) {
-        let t = std::time::Instant::now();
-        let frame = scene.render(&req)?;
-        times.push(t.elapsed().as_secs_f64() * 1e3);
-        std::hint::black_box(frame);
-    }
-    times.sort_by(f64::total_cmp);
-    Ok(times[times.len() / 2])
+    let mut last = Ok(());
+    let median = clem_geom::timing::median_time(repeats, |_| {
+        last = scene.render(&req).map(|frame| {
+            std::hint::black_box(frame);
+        });
+    });
+    last?;
+    Ok(clem_geom::timing::ms(median))
 }

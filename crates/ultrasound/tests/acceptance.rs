@@ -3,8 +3,9 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use clem_anatomy::{Scene, Tissue, TissueRole, builtin_scene, default_cache_root, scene::landmark};
+use clem_anatomy::builtin_scene;
 use clem_geom::{DVec3, TriMesh};
+use clem_scene::{Scene, Tissue, TissueRole, landmark};
 use clem_ultrasound::{
     Frame, FrameRequest, Imaging, NO_TISSUE, PlaneKind, ProbePose, UltrasoundScene, VeinWall,
 };
@@ -18,7 +19,7 @@ struct Builtin {
 fn builtin() -> &'static Builtin {
     static B: OnceLock<Builtin> = OnceLock::new();
     B.get_or_init(|| {
-        let (scene, _) = builtin_scene(default_cache_root().as_deref()).unwrap();
+        let scene = builtin_scene().unwrap();
         let us = UltrasoundScene::new(&scene).unwrap();
         Builtin { scene, us }
     })

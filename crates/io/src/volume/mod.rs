@@ -7,7 +7,6 @@
 //! axes; samples are stored x (`i`) fastest.
 
 mod dicom;
-mod dicom_check;
 mod nifti;
 mod nifti_write;
 

@@ -32,7 +32,7 @@ const MAX_DEFLATE_RATIO: u64 = 1032;
 /// Refused with an [`IoError`] naming the file: a missing file, a bad or truncated header, a
 /// `.hdr`/`.img` pair header, more than one volume (a 4-D series), an unsupported data type
 /// (complex, RGB, 128-bit), a data size larger than the file can hold or than
-/// [`MAX_VOXELS`](super::MAX_VOXELS), truncated data, a value that is not finite (NaN, or
+/// [`MAX_VOXELS`], truncated data, a value that is not finite (NaN, or
 /// beyond `f32` after scaling), and a degenerate affine.
 pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
     let path = path.as_ref();

@@ -22,6 +22,7 @@
 //! `dicom_file` and `dicom_series` check that the two agree: a header the walk missed shows as
 //! an allocation of the declared size.
 
+use super::FORMAT;
 use crate::IoError;
 use dicom_core::dictionary::{DataDictionary, DataDictionaryEntry, VirtualVr};
 use dicom_core::{Tag, VR};
@@ -31,9 +32,6 @@ use flate2::read::DeflateDecoder;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
-
-/// Format name used in error messages.
-const FORMAT: &str = "DICOM";
 
 /// The deepest nesting of sequences accepted. Real files nest a few levels (structured
 /// reports perhaps a dozen).

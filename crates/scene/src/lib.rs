@@ -1,6 +1,15 @@
 //! The scene the simulator loads: named tissue meshes with roles and appearance, and named
 //! landmarks, all in one frame (patient LPS, mm).
 //!
+//! - [`Scene`], [`Tissue`] and [`TissueRole`] (with the one palette of tissue colours and
+//!   opacities, [`TissueRole::default_colour`] and [`TissueRole::default_opacity`]);
+//! - [`landmark`]: the landmark names the simulator and scripts rely on;
+//! - [`SceneFile`] and [`TissueEntry`]: the description of a scene folder's `scene.toml`.
+//!
+//! This crate holds types and the pure description only: no file IO, no environment. Scene
+//! folders are read and written by `clem-io` (`read_scene`, `write_scene`); scenes are built
+//! from CTs, the phantom and generated patients by `clem-anatomy`.
+//!
 //! On disk a scene is a folder with one mesh per tissue and a `scene.toml`:
 //!
 //! ```toml
@@ -19,12 +28,28 @@
 //! vein_target = [-55.0, 28.0, -21.0]
 //! ```
 //!
-//! [`SceneFile::parse`] reads the TOML text (pure, so it can be fuzzed); reading and writing
-//! whole folders is [`crate::read_scene`] and [`crate::write_scene`].
+//! [`SceneFile::parse`] reads the TOML text (pure, so it can be fuzzed).
 
-use crate::AnatomyError;
 use clem_geom::{DVec3, TriMesh};
 use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+/// Why a scene or its `scene.toml` text was refused. Every message is one line.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SceneError {
+    /// The `scene.toml` text is malformed (TOML, an unknown role or field, a bad frame, name,
+    /// mesh path, colour, opacity or landmark); the message says how.
+    #[error("{0}")]
+    BadFile(String),
+    /// The scene has no tissue with a role the caller needs (the simulator needs a skin).
+    #[error("scene '{scene}' has no tissue with role {}", .role.name())]
+    NoTissue {
+        /// The scene's name.
+        scene: String,
+        /// The role asked for.
+        role: TissueRole,
+    },
+}
 
 /// What a tissue is, for rendering defaults and for the needle's tissue model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -153,6 +178,11 @@ pub mod landmark {
         STERNAL_NOTCH,
         CLAVICLE_POINT,
     ];
+
+    /// The point called `name` in a list of named points, mm.
+    pub fn find(landmarks: &[(String, clem_geom::DVec3)], name: &str) -> Option<clem_geom::DVec3> {
+        landmarks.iter().find(|(n, _)| n == name).map(|(_, p)| *p)
+    }
 }
 
 /// One tissue: a mesh with a name, a role and an appearance.
@@ -197,10 +227,7 @@ pub struct Scene {
 impl Scene {
     /// The landmark called `name`.
     pub fn landmark(&self, name: &str) -> Option<DVec3> {
-        self.landmarks
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, p)| *p)
+        landmark::find(&self.landmarks, name)
     }
 
     /// The first tissue with this role.
@@ -209,13 +236,12 @@ impl Scene {
     }
 
     /// The skin, or an error saying the scene has none (the simulator needs one).
-    pub fn skin(&self) -> Result<&Tissue, AnatomyError> {
-        self.tissue(TissueRole::Skin).ok_or_else(|| {
-            AnatomyError::BadScene(format!(
-                "scene '{}' has no tissue with role skin",
-                self.name
-            ))
-        })
+    pub fn skin(&self) -> Result<&Tissue, SceneError> {
+        self.tissue(TissueRole::Skin)
+            .ok_or_else(|| SceneError::NoTissue {
+                scene: self.name.clone(),
+                role: TissueRole::Skin,
+            })
     }
 
     /// Sets (or replaces) a landmark.
@@ -278,18 +304,21 @@ fn default_frame() -> String {
 /// The only frame `scene.toml` defines: patient LPS, millimetres.
 pub const FRAME: &str = "LPS mm";
 
+/// The name of the file that describes a scene folder.
+pub const SCENE_FILE: &str = "scene.toml";
+
 impl SceneFile {
     /// Parses and checks `scene.toml` text: known frame, unique non-empty tissue names, mesh
     /// paths that stay inside the folder, colours and opacities within 0..1, finite landmarks.
-    pub fn parse(text: &str) -> Result<SceneFile, AnatomyError> {
+    pub fn parse(text: &str) -> Result<SceneFile, SceneError> {
         let file: SceneFile =
-            toml::from_str(text).map_err(|e| AnatomyError::BadScene(one_line(&e.to_string())))?;
+            toml::from_str(text).map_err(|e| SceneError::BadFile(one_line(&e.to_string())))?;
         file.check()?;
         Ok(file)
     }
 
-    fn check(&self) -> Result<(), AnatomyError> {
-        let bad = |m: String| Err(AnatomyError::BadScene(m));
+    fn check(&self) -> Result<(), SceneError> {
+        let bad = |m: String| Err(SceneError::BadFile(m));
         if self.frame != FRAME {
             return bad(format!(
                 "frame '{}' is not supported (only \"{FRAME}\")",
@@ -413,6 +442,23 @@ mod tests {
             assert!(e.contains(needle), "{text:?}: {e}");
             assert!(!e.contains('\n'), "{e}");
         }
+    }
+
+    #[test]
+    fn a_scene_without_skin_says_so_in_one_line() {
+        let scene = Scene {
+            name: "bones".to_owned(),
+            ..Scene::default()
+        };
+        let e = scene.skin().unwrap_err();
+        assert_eq!(
+            e,
+            SceneError::NoTissue {
+                scene: "bones".to_owned(),
+                role: TissueRole::Skin
+            }
+        );
+        assert_eq!(e.to_string(), "scene 'bones' has no tissue with role skin");
     }
 
     #[test]

@@ -26,6 +26,28 @@ pub const ACCUM_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba16Float;
 /// Format of the revealage target: the product of (1 − alpha).
 pub const REVEAL_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::R16Float;
 
+/// The transparent pass's depth bias: its fragments are tested as if about 0.2 mm (0.1–0.4 mm
+/// over the depth range the renderer fits to the scene) further from the eye.
+///
+/// A transparent tissue's surface often coincides with an opaque one: a muscle region built
+/// from a label map or from analytic regions wraps the bones and vessels inside it, so its mesh
+/// has a surface on each bone's. Without the bias these coincident fragments pass or fail the
+/// depth test by rounding, pixel by pixel, and speckle the bones and vessels with the muscle's
+/// colour (the "beaded" ribs of the generated patients at skin opacity 0.3). With it they fail
+/// and the bone shows clean; a transparent surface more than a few tenths of a millimetre in
+/// front of an opaque one is unaffected.
+///
+/// The constant is in units of the depth value's last mantissa bit (Depth32Float, reversed Z):
+/// 2¹⁴ units is 2⁻¹⁰ of depth for depths in [0.5, 1), the front half of the scene, where the
+/// depth falls by about 0.005 per mm for a scene 400 mm away and 400 mm deep. The slope term
+/// keeps the offset in depth along the view ray on surfaces seen obliquely. Negative: with
+/// reversed Z a smaller depth is further away.
+pub(crate) const BEHIND_COINCIDENT_OPAQUE: wgpu::DepthBiasState = wgpu::DepthBiasState {
+    constant: -(1 << 14),
+    slope_scale: -2.0,
+    clamp: 0.0,
+};
+
 /// Additive blending for the accumulation target.
 pub(crate) fn accum_blend() -> wgpu::BlendState {
     let add = wgpu::BlendComponent {
@@ -87,6 +109,7 @@ pub(crate) fn transparent_pipeline(
             mesh_vertices: true,
             cull_back_faces: false,
             depth_write: Some(false),
+            depth_bias: BEHIND_COINCIDENT_OPAQUE,
             samples,
             targets: &[
                 Some(wgpu::ColorTargetState {

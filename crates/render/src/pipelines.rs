@@ -34,6 +34,8 @@ pub(crate) struct PipelineSpec<'a> {
     pub cull_back_faces: bool,
     /// `None`: no depth test; `Some(write)`: test against [`DEPTH_FORMAT`], writing or not.
     pub depth_write: Option<bool>,
+    /// The depth bias applied before the test (none for [`wgpu::DepthBiasState::default`]).
+    pub depth_bias: wgpu::DepthBiasState,
     /// MSAA sample count.
     pub samples: u32,
     /// The colour targets, with their formats and blending.
@@ -67,7 +69,7 @@ pub(crate) fn build(device: &wgpu::Device, spec: &PipelineSpec) -> wgpu::RenderP
             depth_write_enabled: Some(write),
             depth_compare: Some(wgpu::CompareFunction::Greater),
             stencil: wgpu::StencilState::default(),
-            bias: wgpu::DepthBiasState::default(),
+            bias: spec.depth_bias,
         }),
         multisample: wgpu::MultisampleState {
             count: spec.samples,
@@ -105,6 +107,7 @@ pub(crate) fn fullscreen(
             mesh_vertices: false,
             cull_back_faces: false,
             depth_write: None,
+            depth_bias: wgpu::DepthBiasState::default(),
             samples: 1,
             targets: &[Some(target)],
         },
@@ -231,6 +234,7 @@ impl Pipelines {
                 mesh_vertices: true,
                 cull_back_faces: options.cull_back_faces,
                 depth_write: Some(true),
+                depth_bias: wgpu::DepthBiasState::default(),
                 samples: options.msaa_samples,
                 targets: &[Some(wgpu::ColorTargetState {
                     format: EYE_COLOUR_FORMAT,

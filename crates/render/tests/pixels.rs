@@ -1,4 +1,4 @@
-//! Pixel tests of opaque and transparent tissue, OIT order independence, partial vertex updates, the needle and stylus.
+//! Pixel tests of opaque and transparent tissue, OIT order independence, coincident surfaces, partial vertex updates, the needle and stylus.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 mod common;
@@ -413,4 +413,64 @@ fn one_transparent_layer_blends_exactly_like_alpha_over() {
         }
     }
     assert_eq!(checked, 3600);
+}
+
+#[test]
+fn a_transparent_surface_lying_on_an_opaque_one_leaves_it_clean() {
+    // A transparent tissue that wraps an opaque one (the muscle round a rib or a vessel) has a
+    // surface on the opaque one's, tessellated differently. Without the transparent pass's
+    // depth bias its fragments pass or fail the depth test by rounding and blot the opaque
+    // surface with the transparent tissue's colour.
+    let mut r = renderer();
+    r.add_mesh(
+        &vessel_with_sides(DVec3::ZERO, 10.0, 80.0, 96),
+        Material::opaque(VEIN),
+    )
+    .unwrap();
+    let muscle = Material::opaque([0.7, 0.25, 0.22]).with_opacity(0.4);
+    // 101 sides on the same radius: within 0.005 mm of the vessel's 96-sided surface, either side.
+    let coincident = r
+        .add_mesh(&vessel_with_sides(DVec3::ZERO, 10.0, 80.0, 101), muscle)
+        .unwrap();
+    // 1 mm in front of the vessel: drawn over it.
+    let outside = r
+        .add_mesh(&vessel_with_sides(DVec3::ZERO, 11.0, 80.0, 101), muscle)
+        .unwrap();
+    let mut desc = front_desc(&r);
+    desc.camera.zoom(0.7);
+    r.set_visible(coincident, false).unwrap();
+    r.set_visible(outside, false).unwrap();
+    let bare = r.render_image(&desc).unwrap();
+    r.set_visible(coincident, true).unwrap();
+    let wrapped = r.render_image(&desc).unwrap();
+    r.set_visible(coincident, false).unwrap();
+    r.set_visible(outside, true).unwrap();
+    let covered = r.render_image(&desc).unwrap();
+    eprintln!("{}", keep(&wrapped, "coincident").display());
+    let (mut vessel_px, mut blotted, mut tinted) = (0, 0, 0);
+    for y in 0..H {
+        for x in 0..W {
+            let b = rgb(&bare, x, y);
+            if !is_blue(b) {
+                continue;
+            }
+            vessel_px += 1;
+            let diff = |img| {
+                let c = rgb(img, x, y);
+                (0..3).map(|k| (c[k] - b[k]).abs()).max().unwrap()
+            };
+            if diff(&wrapped) > 2 {
+                blotted += 1;
+            }
+            if diff(&covered) > 20 {
+                tinted += 1;
+            }
+        }
+    }
+    assert!(vessel_px > 5000, "only {vessel_px} vessel pixels");
+    assert_eq!(blotted, 0, "{blotted} of {vessel_px} vessel pixels changed");
+    assert!(
+        tinted * 100 >= vessel_px * 95,
+        "the muscle 1 mm in front tints only {tinted} of {vessel_px} pixels"
+    );
 }

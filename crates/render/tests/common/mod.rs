@@ -31,7 +31,12 @@ pub fn skin_sphere() -> TriMesh {
 
 /// A closed cylinder (the "vessel") along x through `centre`.
 pub fn vessel(centre: DVec3, radius_mm: f64, length_mm: f64) -> TriMesh {
-    let m = needle_mesh(radius_mm, 32);
+    vessel_with_sides(centre, radius_mm, length_mm, 32)
+}
+
+/// [`vessel`] with `sides` sides.
+pub fn vessel_with_sides(centre: DVec3, radius_mm: f64, length_mm: f64, sides: u32) -> TriMesh {
+    let m = needle_mesh(radius_mm, sides);
     let x = DMat4::from_translation(centre - DVec3::new(0.5 * length_mm, 0.0, 0.0))
         * DMat4::from_rotation_y(std::f64::consts::FRAC_PI_2)
         * DMat4::from_scale(DVec3::new(1.0, 1.0, length_mm));

@@ -1,6 +1,7 @@
 //! The patient generator over many seeds: every landmark placed, the measured anatomy
 //! distributed as published (Roger et al. 2017), BMI deepening the vein, a palpable sternal
-//! notch, a curved chest wall, and the overshoot past the vein reaching the lung.
+//! notch, a curved chest wall, the overshoot past the vein reaching the lung, and the textbook
+//! line within the score's angle rules.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::phantom::{LABEL_AIR, LABEL_ARTERY, LABEL_LUNG, LABEL_SKIN, LABEL_VEIN};
@@ -151,6 +152,44 @@ fn measured_anatomy_lies_within_the_published_distributions() {
         assert!(m.artery_vein_gap_mm > 1.0, "{m:?}");
         assert!(m.fat_thickness_mm > 1.0, "{m:?}");
     }
+}
+
+#[test]
+fn the_textbook_line_keeps_the_scores_angle_rules_on_every_seed() {
+    // docs/scoring.md (Braner et al. 2007): a needle more than 45° to the skin, or heading more
+    // than 30° off the sternal notch along it, loses points. Measured as the session does, at
+    // the entry, against the skin's normal (here from the label map's skin, ±2 mm).
+    let (mut steepest, mut widest) = (0.0f64, 0.0f64);
+    for p in patients() {
+        let seed = p.options.seed;
+        let at = |n: &str| p.landmark(n).unwrap();
+        let (ins, vein, notch) = (
+            at(landmark::INSERTION_SITE),
+            at(landmark::VEIN_TARGET),
+            at(landmark::STERNAL_NOTCH),
+        );
+        let h = 2.0;
+        let sx = (skin_y(p, ins.x + h, ins.z) - skin_y(p, ins.x - h, ins.z)) / (2.0 * h);
+        let sz = (skin_y(p, ins.x, ins.z + h) - skin_y(p, ins.x, ins.z - h)) / (2.0 * h);
+        // The body lies at y > S(x, z): the gradient of y − S points inward.
+        let inward = DVec3::new(-sx, 1.0, -sz).normalize();
+        let axis = (vein - ins).normalize();
+        let to_skin = 90.0 - axis.angle_between(inward).to_degrees();
+        let along_skin = |d: DVec3| (d - inward * d.dot(inward)).normalize();
+        let heading = along_skin(axis)
+            .angle_between(along_skin(notch - ins))
+            .to_degrees();
+        assert!(
+            to_skin <= 45.0 && heading <= 30.0,
+            "seed {seed}: {to_skin:.1}° to the skin, {heading:.1}° off the notch"
+        );
+        steepest = steepest.max(to_skin);
+        widest = widest.max(heading);
+    }
+    println!(
+        "textbook line over 200 seeds: at most {steepest:.1}° to the skin (rule 45°), \
+         {widest:.1}° off the notch (rule 30°)"
+    );
 }
 
 #[test]

@@ -64,22 +64,9 @@ impl Material {
     }
 }
 
-/// Suggested tissue colours (sRGB), so that the app and `clem render` look alike.
+/// The instruments' colours (sRGB). Tissue colours are not here: they are the scene's, one
+/// palette in `clem_scene::TissueRole::default_colour`, written into each `scene.toml`.
 pub mod palette {
-    /// Skin.
-    pub const SKIN: [f32; 3] = [0.92, 0.74, 0.64];
-    /// Subcutaneous fat.
-    pub const FAT: [f32; 3] = [0.96, 0.86, 0.55];
-    /// Muscle.
-    pub const MUSCLE: [f32; 3] = [0.66, 0.24, 0.22];
-    /// Bone (clavicle, ribs).
-    pub const BONE: [f32; 3] = [0.93, 0.91, 0.84];
-    /// Vein (the subclavian vein, the target): blue.
-    pub const VEIN: [f32; 3] = [0.18, 0.32, 0.85];
-    /// Artery (the subclavian artery, a complication): red.
-    pub const ARTERY: [f32; 3] = [0.86, 0.12, 0.12];
-    /// Lung and pleura.
-    pub const LUNG: [f32; 3] = [0.85, 0.6, 0.7];
     /// The needle: steel.
     pub const NEEDLE: [f32; 3] = [0.8, 0.82, 0.86];
     /// The stylus tip marker.

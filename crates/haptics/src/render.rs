@@ -278,10 +278,14 @@ pub struct AxisConstraintParams {
 }
 
 impl Default for AxisConstraintParams {
-    /// 0.5 N/mm, 2 N·s/m.
+    /// 0.6 N/mm, 2 N·s/m (both chosen; the one default, which the procedure's session uses
+    /// too). 0.6 N/mm is under the Geomagic Touch's renderable stiffness (1.02 N/mm on its
+    /// softest axis, [`crate::Capabilities::geomagic_touch`]) with room for the skin's spring
+    /// beside it, and reaches the Touch's 3.3 N peak at 5.5 mm off the axis, so a needle in
+    /// tissue is felt held on its line without the device saturating for small deviations.
     fn default() -> Self {
         Self {
-            lateral_stiffness_n_per_mm: 0.5,
+            lateral_stiffness_n_per_mm: 0.6,
             lateral_damping_n_s_per_m: 2.0,
         }
     }

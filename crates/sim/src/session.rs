@@ -161,10 +161,7 @@ impl SessionConfig {
             },
             skin,
             needle: NeedleModel::default(),
-            lateral: AxisConstraintParams {
-                lateral_stiffness_n_per_mm: 0.6,
-                lateral_damping_n_s_per_m: 2.0,
-            },
+            lateral: AxisConstraintParams::default(),
             device: Capabilities::geomagic_touch(),
         }
     }

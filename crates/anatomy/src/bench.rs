@@ -3,7 +3,7 @@
 
 use crate::{PatientOptions, generate_patient, marching_cubes};
 use clem_geom::Volume;
-use clem_geom::timing::{BenchResult, median, median_time, ms};
+use clem_geom::timing::{BenchResult, BenchSize, median, median_time, ms};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -31,12 +31,12 @@ pub struct MarchingCubesFigures {
 /// When the surface cannot be extracted or a one-thread pool cannot be made.
 pub fn marching_cubes_figures<T>(
     volume: &Volume<T>,
-    quick: bool,
+    size: BenchSize,
 ) -> BenchResult<MarchingCubesFigures>
 where
     T: Copy + Into<f64> + Send + Sync,
 {
-    let reps = if quick { 3 } else { 7 };
+    let reps = size.pick(1, 3, 7);
     let mut result = Ok(0);
     let parallel = median_time(reps, |_| {
         result = marching_cubes(volume, SKIN_LEVEL_HU).map(|m| m.triangle_count());
@@ -72,12 +72,12 @@ pub struct PatientFigures {
     pub redraws: u32,
 }
 
-/// Generates the patients of seeds 1..=N (N = 5 quick, else 20), one at a time.
+/// Generates the patients of seeds 1..=N (N = 1 smoke, 5 quick, else 20), one at a time.
 ///
 /// # Errors
 /// When a seed cannot be generated.
-pub fn patient_figures(quick: bool) -> BenchResult<PatientFigures> {
-    let seeds = if quick { 5 } else { 20 };
+pub fn patient_figures(size: BenchSize) -> BenchResult<PatientFigures> {
+    let seeds = size.pick(1, 5, 20);
     let mut times = Vec::new();
     let mut redraws = 0;
     for seed in 1..=seeds {

@@ -15,6 +15,7 @@
 //! The scenes it builds are `clem-scene`'s [`Scene`](clem_scene::Scene); this crate reads and
 //! writes no files (scene folders are `clem-io`'s, the built-in scene's cache the front end's).
 
+#[cfg(feature = "bench")]
 pub mod bench;
 mod builtin;
 mod components;

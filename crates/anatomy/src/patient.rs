@@ -87,7 +87,7 @@
 use crate::AnatomyError;
 use crate::phantom::{
     LABEL_AIR, LABEL_ARTERY, LABEL_CLAVICLE, LABEL_FAT, LABEL_FIRST_RIB, LABEL_LUNG, LABEL_MUSCLE,
-    LABEL_SKIN, LABEL_VEIN, nearest_on_polyline, skin_point_over,
+    LABEL_SKIN, LABEL_VEIN, RIB_HALF_MM, nearest_on_polyline, rib_distance, skin_point_over,
 };
 use crate::rng::Rng;
 use clem_geom::{DVec3, Volume};
@@ -222,8 +222,6 @@ const CHEST_TILT: f64 = 0.15;
 const NECK_RECESS_MM: f64 = 30.0;
 /// Depth of the suprasternal notch's dip, mm (chosen).
 const NOTCH_DIP_MM: f64 = 4.0;
-/// Half-height and half-width of a rib's flat cross-section, mm (chosen).
-const RIB_HALF_MM: [f64; 2] = [3.5, 7.0];
 /// Thickness of the pectoralis minor where it lies (lateral of x = −75), mm (chosen).
 const PECTORALIS_MINOR_MM: f64 = 8.0;
 /// The lung's radius, mm: a capsule, its apex a dome of this radius (chosen: an adult upper
@@ -496,7 +494,9 @@ impl Body {
                 .iter()
                 .zip(&self.ribs)
                 .filter(|(reach, _)| within(**reach, m))
-                .map(|(_, rib)| (1.0 - band_distance(m, rib)) * RIB_HALF_MM[0])
+                .map(|(_, rib)| {
+                    (1.0 - rib_distance(m, rib.windows(2).map(|w| [w[0], w[1]]))) * RIB_HALF_MM[0]
+                })
                 .fold(far, f64::max),
             // The vessels and the lung on the procedure side of x = 25 mm only.
             LABEL_VEIN if within(vein, p) => (-self.vein.distance(p)).min(25.0 - p.x),
@@ -572,22 +572,6 @@ pub const REGIONS: [u8; 7] = [
     LABEL_FAT,
     LABEL_MUSCLE,
 ];
-
-/// Scaled distance (1 on the surface) from `p` to a flat band of [`RIB_HALF_MM`] along a
-/// polyline (the vertical offset against the half height, the horizontal one against the
-/// half width).
-fn band_distance(p: DVec3, line: &[DVec3]) -> f64 {
-    line.windows(2)
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
-            let ab = b - a;
-            let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
-            let d = p - (a + ab * t);
-            let horizontal = (d.x * d.x + d.y * d.y).sqrt();
-            ((d.z / RIB_HALF_MM[0]).powi(2) + (horizontal / RIB_HALF_MM[1]).powi(2)).sqrt()
-        })
-        .fold(f64::INFINITY, f64::min)
-}
 
 /// Draws one patient's numbers.
 fn draw(rng: &mut Rng, bmi: Option<f64>) -> PatientParams {

@@ -124,8 +124,9 @@ const LUNG_SEMI_MM: [f64; 3] = [48.0, 40.0, 98.0];
 const LUNG_MIN_DEPTH_MM: f64 = 38.0;
 /// The lung stays at least this far from bone and vessels, mm.
 const LUNG_MARGIN_MM: f64 = 3.0;
-/// Half-height and half-width of the first rib's flat cross-section, mm.
-const RIB_HALF_MM: [f64; 2] = [3.5, 7.0];
+/// Half-height and half-width of a rib's flat cross-section, mm (chosen), for the phantom's
+/// first rib and the generated patients' ribs.
+pub(crate) const RIB_HALF_MM: [f64; 2] = [3.5, 7.0];
 
 /// How to build the phantom.
 #[derive(Debug, Clone, PartialEq)]
@@ -409,18 +410,19 @@ fn polyline_distance(p: DVec3, segments: &[[DVec3; 2]]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// Scaled distance (1 on the surface) from `p` to a flat band along a polyline: the vertical
-/// offset is measured against `half[0]`, the horizontal one against `half[1]`.
-fn band_distance(p: DVec3, segments: &[[DVec3; 2]], half: [f64; 2]) -> f64 {
+/// Scaled distance (1 on the surface) from `p` to a rib: a flat band of [`RIB_HALF_MM`]
+/// around the `segments` of its centre line (the vertical offset against the half height, the
+/// horizontal one against the half width). The phantom's first rib and the generated
+/// patients' ribs 1–3 share it.
+pub(crate) fn rib_distance(p: DVec3, segments: impl IntoIterator<Item = [DVec3; 2]>) -> f64 {
     segments
-        .iter()
-        .map(|w| {
-            let (a, b) = (w[0], w[1]);
+        .into_iter()
+        .map(|[a, b]| {
             let ab = b - a;
             let t = ((p - a).dot(ab) / ab.length_squared().max(1e-12)).clamp(0.0, 1.0);
             let d = p - (a + ab * t);
             let horizontal = (d.x * d.x + d.y * d.y).sqrt();
-            ((d.z / half[0]).powi(2) + (horizontal / half[1]).powi(2)).sqrt()
+            ((d.z / RIB_HALF_MM[0]).powi(2) + (horizontal / RIB_HALF_MM[1]).powi(2)).sqrt()
         })
         .fold(f64::INFINITY, f64::min)
 }
@@ -462,7 +464,7 @@ fn tissue(p: DVec3, near: &Near, contrast: bool) -> (u8, f32) {
         };
         return (LABEL_CLAVICLE, hu);
     }
-    let rib = band_distance(p, &near.rib, RIB_HALF_MM);
+    let rib = rib_distance(p, near.rib.iter().copied());
     if rib <= 1.0 {
         return (LABEL_FIRST_RIB, HU_RIB);
     }

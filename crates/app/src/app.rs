@@ -50,7 +50,7 @@ pub struct TrainerOptions {
     pub records: RecordsOptions,
     /// The frame's detail: `Auto` draws lighter on a CPU rasteriser ([`clem_render::Quality::resolve`]).
     pub quality: QualityChoice,
-    /// Start by replaying this session log ([`crate::replay`]; it must have been recorded
+    /// Start by replaying this session log (it must have been recorded
     /// with this window's configuration).
     pub replay: Option<ReplaySource>,
 }
@@ -137,7 +137,7 @@ pub fn check_display(display: Option<&OsStr>, wayland_display: Option<&OsStr>) -
 
 /// Opens the trainer window and runs it until it is closed.
 ///
-/// The device is opened first ([`PendingDevice::open`]): one that cannot be opened (a UDP
+/// The device is opened first: one that cannot be opened (a UDP
 /// address in use or not an address, no OpenHaptics) is an error before any window opens.
 /// Without a display (no `DISPLAY` and no `WAYLAND_DISPLAY`, or the window cannot be
 /// created) it returns at once with an error whose one-line message points to
@@ -296,7 +296,7 @@ impl eframe::App for TrainerApp {
                         Err(e) => Stage::Failed(format!("{e:#}")),
                     };
                 }
-                Some(Err(e)) => self.stage = Stage::Failed(e),
+                Some(Err(e)) => self.stage = Stage::Failed(format!("{e:#}")),
             }
             if let Stage::Failed(e) = &self.stage {
                 eprintln!("clem trainer: the scene could not be loaded: {e}");

@@ -4,7 +4,7 @@
 
 use crate::{FrameCostOptions, measure_frame_cost, view3d};
 use anyhow::{Context, Result};
-use clem_geom::timing::median;
+use clem_geom::timing::{BenchSize, median};
 use clem_geom::{DVec3, RayCaster, TriMesh};
 use clem_model::Deformer;
 use clem_render::{
@@ -133,9 +133,9 @@ fn time_frames<'s>(
 ///
 /// # Errors
 /// When no adapter opens, the scene is empty, or a mesh cannot be uploaded.
-pub fn render_figures(scene: &Scene, quick: bool) -> Result<RenderFigures> {
+pub fn render_figures(scene: &Scene, size: BenchSize) -> Result<RenderFigures> {
     let mut f = RenderFigures::default();
-    let reps = if quick { 3 } else { 7 };
+    let reps = size.pick(1, 3, 7);
     // Light first, so the full renderer is the one left for the deform-and-upload figure.
     time_frames(scene, QualityChoice::Light, reps, &mut f)?;
     let (mut gpu, skin) = time_frames(scene, QualityChoice::Full, reps, &mut f)?;
@@ -167,7 +167,7 @@ pub fn render_figures(scene: &Scene, quick: bool) -> Result<RenderFigures> {
     let cost = measure_frame_cost(
         scene,
         &FrameCostOptions {
-            frames: if quick { 30 } else { 120 },
+            frames: size.pick(4, 30, 120),
             render_size: None,
             ..FrameCostOptions::default()
         },

@@ -84,7 +84,8 @@ pub struct SceneMappedDevice<D> {
 
 impl<D: HapticDevice> SceneMappedDevice<D> {
     /// Maps `inner` so that its origin lands at `origin_in_scene_mm` with the front-view axes
-    /// (see the [module docs](self)).
+    /// (device x → patient left +x, device y → superior +z, device z → anterior −y; forces go
+    /// back through the inverse rotation).
     pub fn front_view(inner: D, origin_in_scene_mm: DVec3) -> Self {
         // Columns: where the device's x, y, z axes point in the scene.
         let m = DMat3::from_cols(DVec3::X, DVec3::Z, DVec3::NEG_Y);
@@ -247,8 +248,8 @@ impl PendingDevice {
     }
 }
 
-/// Opens the chosen device and puts it in the scene ([`PendingDevice::open`], then
-/// [`PendingDevice::place`]).
+/// Opens the chosen device and puts it in the scene (a real device through
+/// [`SceneMappedDevice::front_view`]).
 pub fn open_device(
     choice: &DeviceChoice,
     model: DeviceModel,

@@ -155,7 +155,7 @@ impl FrameCost {
 }
 
 /// Runs the trainer's per-frame CPU path on `scene` (which needs a skin) for
-/// `options.frames` frames without a window (see the [module docs](self)). Needs a wgpu
+/// `options.frames` frames without a window (the same runtime and per-frame path as the window: a live session on a virtual device, the skin deformed and its moved vertices uploaded, a headless egui pass of the side panel, over a synthetic palpation around the insertion site). Needs a wgpu
 /// adapter (Mesa's lavapipe or llvmpipe do).
 pub fn measure_frame_cost(scene: &Scene, options: &FrameCostOptions) -> Result<FrameCost> {
     let config = SessionConfig::shipped()?;
@@ -301,7 +301,7 @@ fn synthetic_press(p: &crate::loading::PreparedScene) -> VirtualDevice {
     let config = VirtualDeviceConfig {
         initial_position_mm: hover,
         clock: VirtualClock::Stepped {
-            dt_s: clem_sim::live::SIMULATED_TICK_S,
+            dt_s: clem_sim::SIMULATED_TICK_S,
         },
         ..VirtualDeviceConfig::default()
     };

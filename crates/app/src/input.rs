@@ -78,6 +78,7 @@ impl Stylus {
     }
 
     /// Depth of the target past the skin point along the ray, mm (negative: outside).
+    #[cfg(test)]
     pub fn depth_mm(&self) -> f64 {
         self.depth_mm
     }
@@ -99,13 +100,9 @@ impl Stylus {
     }
 
     /// The skin point the tool aims at, mm.
+    #[cfg(test)]
     pub fn anchor_mm(&self) -> DVec3 {
         self.anchor_mm
-    }
-
-    /// The unit direction the tool goes in along.
-    pub fn direction(&self) -> DVec3 {
-        self.dir
     }
 
     /// The cursor is over the skin at `point_mm` on a ray along `dir`: the tool follows

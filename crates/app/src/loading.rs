@@ -149,7 +149,7 @@ pub enum LoadEvent {
     /// A step started.
     Step(String),
     /// Done.
-    Done(Box<Result<PreparedScene, String>>),
+    Done(Box<Result<PreparedScene>>),
 }
 
 /// A scene being built on a background thread.
@@ -187,17 +187,15 @@ impl Loader {
                     send(LoadEvent::Step("indexing the skin".to_owned()));
                     prepare(scene, config)
                 })();
-                send(LoadEvent::Done(Box::new(
-                    result.map_err(|e| format!("{e:#}")),
-                )));
+                send(LoadEvent::Done(Box::new(result)));
             });
         let rx = match spawned {
             Ok(_) => rx,
             Err(e) => {
                 let (tx, rx) = channel();
-                let _ = tx.send(LoadEvent::Done(Box::new(Err(format!(
-                    "cannot start the loader thread: {e}"
-                )))));
+                let _ = tx.send(LoadEvent::Done(Box::new(Err(
+                    anyhow::Error::new(e).context("cannot start the loader thread")
+                ))));
                 rx
             }
         };
@@ -209,15 +207,18 @@ impl Loader {
         }
     }
 
-    /// Takes the messages so far; `Some` once the scene is ready (or failed).
-    pub fn poll(&mut self) -> Option<Result<PreparedScene, String>> {
+    /// Takes the messages so far; `Some` once the scene is ready (or failed, with the causes
+    /// kept as the error's chain: `{:#}` shows them on one line).
+    pub fn poll(&mut self) -> Option<Result<PreparedScene>> {
         loop {
             match self.rx.try_recv() {
                 Ok(LoadEvent::Step(s)) => self.step = s,
                 Ok(LoadEvent::Done(r)) => return Some(*r),
                 Err(TryRecvError::Empty) => return None,
                 Err(TryRecvError::Disconnected) => {
-                    return Some(Err("the scene loader stopped unexpectedly".to_owned()));
+                    return Some(Err(anyhow::anyhow!(
+                        "the scene loader stopped unexpectedly"
+                    )));
                 }
             }
         }

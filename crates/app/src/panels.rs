@@ -55,12 +55,12 @@ impl ModelChoice {
     }
 
     /// The mechanics of the chosen sets.
-    pub fn to_mechanics(&self) -> Result<SkinMechanics, String> {
+    pub fn to_mechanics(&self) -> anyhow::Result<SkinMechanics> {
         let get = |i: usize| {
             self.available
                 .get(i)
                 .cloned()
-                .ok_or_else(|| format!("no parameter set {i}"))
+                .ok_or_else(|| anyhow::anyhow!("no parameter set {i}"))
         };
         Ok(SkinMechanics {
             needle: get(self.needle)?,

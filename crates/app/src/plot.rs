@@ -145,11 +145,13 @@ impl ForcePlot {
     }
 
     /// Number of points held.
+    #[cfg(test)]
     pub fn len(&self) -> usize {
         self.points.len() + usize::from(self.gathering.is_some())
     }
 
     /// Whether no attempt is on show.
+    #[cfg(test)]
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
@@ -160,6 +162,7 @@ impl ForcePlot {
     }
 
     /// The pops of the attempt on show: where, the peak before, and the tissue entered.
+    #[cfg(test)]
     pub fn pops(&self) -> impl Iterator<Item = &(ForcePoint, String)> {
         self.pops.iter()
     }

@@ -24,7 +24,7 @@ use std::thread::JoinHandle;
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordsOptions {
     /// The trainee (`--trainee`); `None`: the one the window remembers
-    /// ([`crate::settings`]).
+    /// (the settings file in the user's configuration folder).
     pub trainee: Option<String>,
     /// The database (`--db`), else `CLEM_DB`, else `$XDG_DATA_HOME/clem/records.sqlite`.
     pub db: Option<String>,
@@ -85,7 +85,7 @@ pub fn procedure_row(
     }
 }
 
-/// Records a finished procedure at `location`: its row ([`procedure_row`]) with the session
+/// Records a finished procedure at `location`: its row with the session
 /// log read from `log` (compressed into the row). `temporary`: the log is a temporary file
 /// (its path is not kept in the row, and it is removed once the row is written). Returns the
 /// procedure's id.

@@ -14,17 +14,14 @@ use clem_io::{read_scene, write_scene};
 use clem_scene::{SCENE_FILE, Scene};
 use std::path::{Path, PathBuf};
 
-/// Where clem caches what it builds (the built-in scene): `$CLEM_CACHE_DIR`, else
-/// `$XDG_CACHE_HOME/clem`, else `$HOME/.cache/clem`; `None` when none is set.
+/// Where clem caches what it builds (the built-in scene): `$CLEM_CACHE_DIR`, else `clem` in
+/// the user's cache folder as the `dirs` crate finds it (`$XDG_CACHE_HOME`, else
+/// `$HOME/.cache`, on Linux); `None` when there is none.
 pub fn default_cache_root() -> Option<PathBuf> {
-    let var = |name| {
-        std::env::var_os(name)
-            .filter(|v| !v.is_empty())
-            .map(PathBuf::from)
-    };
-    var("CLEM_CACHE_DIR")
-        .or_else(|| var("XDG_CACHE_HOME").map(|p| p.join("clem")))
-        .or_else(|| var("HOME").map(|p| p.join(".cache").join("clem")))
+    std::env::var_os("CLEM_CACHE_DIR")
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from)
+        .or_else(|| dirs::cache_dir().map(|p| p.join("clem")))
 }
 
 /// The folder the built-in scene is cached in under `cache_root`.

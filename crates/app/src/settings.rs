@@ -7,7 +7,6 @@
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
-use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
 /// The settings file's name inside the `clem` configuration folder.
@@ -21,24 +20,16 @@ pub struct Settings {
     pub trainee: Option<String>,
 }
 
-/// The settings file for these `XDG_CONFIG_HOME` and `HOME` values.
-pub fn settings_path(xdg_config_home: Option<&OsStr>, home: Option<&OsStr>) -> Result<PathBuf> {
-    let set = |v: Option<&OsStr>| v.filter(|v| !v.is_empty()).map(PathBuf::from);
-    if let Some(dir) = set(xdg_config_home) {
-        return Ok(dir.join("clem").join(SETTINGS_FILE));
-    }
-    if let Some(home) = set(home) {
-        return Ok(home.join(".config").join("clem").join(SETTINGS_FILE));
-    }
-    bail!("neither XDG_CONFIG_HOME nor HOME is set: the trainer cannot remember its trainee")
-}
-
-/// The settings file of this process's environment.
+/// The settings file: `clem/trainer.json` in the user's configuration folder as the `dirs`
+/// crate finds it (`$XDG_CONFIG_HOME`, else `$HOME/.config`, on Linux).
+///
+/// # Errors
+/// When the platform gives no configuration folder (on Linux: neither variable set).
 pub fn default_settings_path() -> Result<PathBuf> {
-    settings_path(
-        std::env::var_os("XDG_CONFIG_HOME").as_deref(),
-        std::env::var_os("HOME").as_deref(),
-    )
+    let Some(dir) = dirs::config_dir() else {
+        bail!("neither XDG_CONFIG_HOME nor HOME is set: the trainer cannot remember its trainee")
+    };
+    Ok(dir.join("clem").join(SETTINGS_FILE))
 }
 
 impl Settings {
@@ -73,11 +64,18 @@ mod tests {
 
     #[test]
     fn the_path_follows_xdg_then_home() {
-        let p = settings_path(Some(OsStr::new("/x/cfg")), Some(OsStr::new("/home/a"))).unwrap();
-        assert_eq!(p, Path::new("/x/cfg/clem/trainer.json"));
-        let p = settings_path(Some(OsStr::new("")), Some(OsStr::new("/home/a"))).unwrap();
-        assert_eq!(p, Path::new("/home/a/.config/clem/trainer.json"));
-        assert!(settings_path(None, None).is_err());
+        // What the module docs promise, under this process's environment.
+        let var = |name| std::env::var_os(name).filter(|v| !v.is_empty());
+        let expected = match (var("XDG_CONFIG_HOME"), var("HOME")) {
+            (Some(xdg), _) if Path::new(&xdg).is_absolute() => Some(PathBuf::from(xdg)),
+            (_, Some(home)) => Some(PathBuf::from(home).join(".config")),
+            _ => None,
+        };
+        match (expected, default_settings_path()) {
+            (Some(dir), Ok(p)) => assert_eq!(p, dir.join("clem").join(SETTINGS_FILE)),
+            (None, Err(e)) => assert!(e.to_string().contains("HOME"), "{e}"),
+            (expected, got) => panic!("expected under {expected:?}, got {got:?}"),
+        }
     }
 
     #[test]

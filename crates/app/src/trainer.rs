@@ -19,7 +19,7 @@ use crate::ultrasound_view::{Probe, UltrasoundView};
 use crate::view3d::{SceneMeshes, ViewTexture, add_scene, apply_frame, apply_materials};
 use anyhow::{Context, Result};
 use clem_haptics::DeviceModel;
-use clem_render::quality::LIGHT_TISSUE_TRIANGLES;
+use clem_render::LIGHT_TISSUE_TRIANGLES;
 use clem_render::{Camera, Quality, QualityChoice, Renderer};
 use clem_sim::{LiveOptions, LiveSession, Metrics, Snapshot};
 use eframe::egui;

@@ -23,7 +23,7 @@ use anyhow::{Context, Result};
 use clem_scene::Scene;
 use clem_sim::{ProbePlacement, ProbePlane, Snapshot};
 use clem_ultrasound::bmode::ELEVATION_SIGMA_MM;
-use clem_ultrasound::{FrameRequest, Imaging, NeedleState, PlaneKind, ProbePose, UltrasoundScene};
+use clem_ultrasound::{FrameRequest, Imaging, NeedleState, ProbePose, UltrasoundScene};
 use crossbeam_channel::{Receiver, Sender};
 use eframe::egui;
 use glam::{DQuat, DVec3};
@@ -63,7 +63,7 @@ pub struct Probe {
     /// How far it is pressed into the skin, mm.
     pub press_mm: f64,
     /// Which plane it images.
-    pub plane: PlaneKind,
+    pub plane: ProbePlane,
 }
 
 impl Probe {
@@ -73,7 +73,7 @@ impl Probe {
             point_mm,
             tilt_rad: 0.0,
             press_mm: 0.0,
-            plane: PlaneKind::Short,
+            plane: ProbePlane::Short,
         }
     }
 
@@ -95,9 +95,9 @@ impl Probe {
     /// The next plane: short → long → needle → short.
     pub fn next_plane(&mut self) {
         self.plane = match self.plane {
-            PlaneKind::Short => PlaneKind::Long,
-            PlaneKind::Long => PlaneKind::Needle,
-            PlaneKind::Needle => PlaneKind::Short,
+            ProbePlane::Short => ProbePlane::Long,
+            ProbePlane::Long => ProbePlane::Needle,
+            ProbePlane::Needle => ProbePlane::Short,
         };
     }
 }
@@ -108,11 +108,7 @@ impl Probe {
         ProbePlacement {
             t_s,
             at_mm: self.point_mm,
-            plane: match self.plane {
-                PlaneKind::Short => ProbePlane::Short,
-                PlaneKind::Long => ProbePlane::Long,
-                PlaneKind::Needle => ProbePlane::Needle,
-            },
+            plane: self.plane,
             press_mm: self.press_mm,
             tilt_rad: self.tilt_rad,
         }
@@ -124,11 +120,7 @@ impl Probe {
             point_mm: p.at_mm,
             tilt_rad: p.tilt_rad.clamp(-MAX_TILT_RAD, MAX_TILT_RAD),
             press_mm: p.press_mm.clamp(0.0, MAX_PRESS_MM),
-            plane: match p.plane {
-                ProbePlane::Short => PlaneKind::Short,
-                ProbePlane::Long => PlaneKind::Long,
-                ProbePlane::Needle => PlaneKind::Needle,
-            },
+            plane: p.plane,
         }
     }
 
@@ -161,7 +153,7 @@ pub fn probe_pose(
     needle: Option<&NeedleState>,
 ) -> Result<ProbePose> {
     let plane = match (probe.plane, needle) {
-        (PlaneKind::Needle, None) => PlaneKind::Short,
+        (ProbePlane::Needle, None) => ProbePlane::Short,
         (p, _) => p,
     };
     let pose = us.place_probe(probe.point_mm, plane, needle)?;

@@ -13,9 +13,9 @@ use crate::panels::StereoSettings;
 use anyhow::{Context, Result};
 use clem_anatomy::decimate_within;
 use clem_geom::TriMesh;
-use clem_render::material::palette;
+use clem_render::LIGHT_RELATIVE_ERROR;
+use clem_render::palette;
 use clem_render::primitives::needle_transform;
-use clem_render::quality::LIGHT_RELATIVE_ERROR;
 use clem_render::{
     Camera, Eye, FrameDesc, Material, MeshHandle, OutputTexture, Quality, Renderer, SkinUploader,
     UploadStats,
@@ -28,8 +28,6 @@ use std::borrow::Cow;
 
 /// Length of the drawn needle, mm (an 18 G introducer needle is 60–70 mm).
 pub const NEEDLE_LENGTH_MM: f64 = 64.0;
-/// Radius of the drawn needle, mm (18 G: 1.27 mm outer diameter).
-pub const NEEDLE_RADIUS_MM: f64 = 0.64;
 /// Radius of the drawn fingertip, mm (the finger profile's contact radius is about 5 mm).
 pub const FINGER_RADIUS_MM: f64 = 5.0;
 /// Radius of the marker at the needle tip, mm.
@@ -78,7 +76,10 @@ pub fn add_scene(
                 .with_context(|| format!("cannot upload the mesh of {}", t.name))?,
         );
     }
-    let needle = renderer.add_needle(NEEDLE_RADIUS_MM, Material::opaque(palette::NEEDLE))?;
+    let needle = renderer.add_needle(
+        clem_sim::needle::NEEDLE_RADIUS_MM,
+        Material::opaque(palette::NEEDLE),
+    )?;
     let tip = renderer.add_stylus_tip(1.0, Material::opaque(palette::STYLUS_TIP))?;
     renderer.set_visible(needle, false)?;
     renderer.set_visible(tip, false)?;

@@ -8,7 +8,7 @@ use anyhow::{Result, anyhow};
 use clap::Args;
 use clem_anatomy::bench::{MarchingCubesFigures, PatientFigures};
 use clem_app::bench::RenderFigures;
-use clem_geom::timing::ms;
+use clem_geom::timing::{BenchSize, ms};
 use clem_model::bench::{
     DeformerFigures, FIT_SAMPLES, FitFigures, LemFigures, SPACING_MM, ScanFigures, TORSO_PRESS_MM,
 };
@@ -23,8 +23,12 @@ use std::time::Instant;
 pub struct BenchArgs {
     /// Smaller sizes and fewer repetitions: tens of seconds to minutes (144 s on 2 shared cores
     /// with Mesa llvmpipe; the POPI marching cubes and the offscreen rendering dominate).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "smoke")]
     quick: bool,
+    /// Every measurement once on the smallest inputs, in seconds: shows that each path runs
+    /// (the test suite's run); its times are not figures to report.
+    #[arg(long)]
+    smoke: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -90,7 +94,10 @@ struct UltrasoundFigures {
 
 #[derive(Debug, Serialize)]
 struct Report {
+    /// `--quick` or `--smoke` (kept for the scripts that read it before `size` was added).
     quick: bool,
+    /// `smoke`, `quick` or `full`.
+    size: &'static str,
     deformer: Vec<DeformerFigures>,
     lem: Vec<LemFigures>,
     fit: FitFigures,
@@ -112,13 +119,15 @@ fn boxed<T>(r: clem_geom::timing::BenchResult<T>) -> Result<T> {
 /// Runs `clem bench`.
 pub fn run(args: &BenchArgs) -> Result<()> {
     let data = data_folder(args.data.as_deref())?;
-    let quick = args.quick;
-    let sides: &[usize] = if quick {
-        &[100, 317, 1000]
+    let size = if args.smoke {
+        BenchSize::Smoke
+    } else if args.quick {
+        BenchSize::Quick
     } else {
-        &[100, 317, 1000, 2000]
+        BenchSize::Full
     };
-    let grids: &[usize] = if quick { &[100, 200] } else { &[100, 200, 300] };
+    let sides: &[usize] = size.pick(&[100, 317], &[100, 317, 1000], &[100, 317, 1000, 2000]);
+    let grids: &[usize] = size.pick(&[50], &[100, 200], &[100, 200, 300]);
     let bar = ProgressBar::new((sides.len() + grids.len() + 7) as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg:32} {bar:30} {pos}/{len} [{elapsed}]")
@@ -131,23 +140,23 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     let mut deformer = Vec::new();
     for &side in sides {
         bar.set_message(format!("deformer, {} vertices", side * side));
-        deformer.push(boxed(clem_model::bench::deformer(side, quick))?);
+        deformer.push(boxed(clem_model::bench::deformer(side, size))?);
         bar.inc(1);
     }
     let mut lem = Vec::new();
     for &side in grids {
         bar.set_message(format!("LEM, {} elements", side * side));
-        lem.push(boxed(clem_model::bench::lem(side, quick))?);
+        lem.push(boxed(clem_model::bench::lem(side, size))?);
         bar.inc(1);
     }
     bar.set_message(format!("fit, {FIT_SAMPLES} samples"));
-    let fit = boxed(clem_model::bench::fitting(quick))?;
+    let fit = boxed(clem_model::bench::fitting(size))?;
     step("scan profile, Torso".into());
     let scan = match shared_data(data.as_deref(), "meshes/Torso.obj") {
         Some(path) => Measured::of(path.display().to_string(), || {
             boxed(clem_model::bench::scan_profile(
                 clem_io::read_mesh(&path)?,
-                quick,
+                size,
             ))
         }),
         None => not_found("meshes/Torso.obj"),
@@ -161,7 +170,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             Ok(PopiFigures {
                 read_ms,
                 marching_cubes: boxed(clem_anatomy::bench::marching_cubes_figures(
-                    &ct.volume, quick,
+                    &ct.volume, size,
                 ))?,
             })
         }),
@@ -169,7 +178,8 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     };
     step("servo, 1 kHz, with the frame loop".into());
     let (phantom, _) = crate::sim_cmd::load_scene(None)?;
-    let script = clem_sim::Script::parse(SERVO_SCRIPT)?;
+    let script =
+        clem_sim::script::Script::parse(size.pick(SMOKE_SERVO_SCRIPT, SERVO_SCRIPT, SERVO_SCRIPT))?;
     let alone = clem_sim::bench::servo(&phantom, &script, "frame loop (skin deformed at 60 Hz)")?;
     let busy = clem_app::bench::BusyRenderer::start(&phantom);
     let beside = clem_sim::bench::servo(&phantom, &script, "frame loop + offscreen rendering");
@@ -184,15 +194,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         ),
     ]
     .into_iter()
-    .map(|(name, scene)| Measured::of(name, || clem_app::bench::render_figures(&scene?, quick)))
+    .map(|(name, scene)| Measured::of(name, || clem_app::bench::render_figures(&scene?, size)))
     .collect();
     step("ultrasound, 256² and 512²".into());
-    let ultrasound = bench_ultrasound(&phantom, quick)?;
+    let ultrasound = bench_ultrasound(&phantom, size)?;
     step("patient generator".into());
-    let patient = boxed(clem_anatomy::bench::patient_figures(quick))?;
+    let patient = boxed(clem_anatomy::bench::patient_figures(size))?;
     bar.finish_and_clear();
     let report = Report {
-        quick,
+        quick: size != BenchSize::Full,
+        size: size.name(),
         deformer,
         lem,
         fit,
@@ -214,18 +225,24 @@ pub fn run(args: &BenchArgs) -> Result<()> {
 /// The example script the servo figures run.
 const SERVO_SCRIPT: &str = include_str!("../../../examples/infraclavicular.toml");
 
+/// `--smoke`'s servo script: 5 mm in from the insertion site at 10 mm/s (about a second).
+const SMOKE_SERVO_SCRIPT: &str = "[[step]]\naction = 'insert'\nentry = 'insertion_site'\n\
+                                  aim = 'vein_target'\nspeed_mm_s = 10.0\ndepth_mm = 5.0\n";
+
 /// Times `clem_ultrasound` frames of 256² and 512² pixels (issue 13: under 10 and 30 ms).
-fn bench_ultrasound(scene: &clem_scene::Scene, quick: bool) -> Result<Vec<UltrasoundFigures>> {
+fn bench_ultrasound(scene: &clem_scene::Scene, size: BenchSize) -> Result<Vec<UltrasoundFigures>> {
     let us = clem_ultrasound::UltrasoundScene::new(scene)?;
     let site = scene
         .landmark(clem_scene::landmark::INSERTION_SITE)
         .ok_or_else(|| anyhow!("the built-in phantom has no insertion site"))?;
     [256, 512]
         .into_iter()
-        .map(|size| {
-            let median_ms =
-                clem_ultrasound::bench_frames(&us, site, size, if quick { 10 } else { 30 })?;
-            Ok(UltrasoundFigures { size, median_ms })
+        .map(|side| {
+            let median_ms = clem_ultrasound::bench_frames(&us, site, side, size.pick(1, 10, 30))?;
+            Ok(UltrasoundFigures {
+                size: side,
+                median_ms,
+            })
         })
         .collect()
 }
@@ -271,7 +288,29 @@ fn not_found<T>(rel: &str) -> Measured<T> {
     Measured::skipped(rel, format!("{rel} not found in the data folder (--data)"))
 }
 
+/// Prints the report as tables, one section per measurement.
 fn print_report(r: &Report) -> Result<()> {
+    let sections: [fn(&Report) -> Result<()>; 8] = [
+        print_deformer,
+        print_lem,
+        print_fit,
+        print_marching_cubes,
+        print_servo,
+        print_render,
+        print_ultrasound,
+        print_patients,
+    ];
+    for (k, section) in sections.iter().enumerate() {
+        if k > 0 {
+            outln!()?;
+        }
+        section(r)?;
+    }
+    Ok(())
+}
+
+/// Prints the deformer against brute force.
+fn print_deformer(r: &Report) -> Result<()> {
     outln!(
         "Deformer (eq. 17, R = 15 mm, planar mesh at {SPACING_MM} mm): indexed update vs brute force"
     )?;
@@ -295,7 +334,11 @@ fn print_report(r: &Report) -> Result<()> {
             d.speedup
         )?;
     }
-    outln!()?;
+    Ok(())
+}
+
+/// Prints the LEM solver against refactoring.
+fn print_lem(r: &Report) -> Result<()> {
     outln!("Discrete LEM on a grid (sparse Cholesky, factor reused) vs refactoring per contact")?;
     outln!(
         "{:>9} {:>10} {:>11} {:>13} {:>13} {:>15} {:>12} {:>15} {:>9}",
@@ -323,8 +366,12 @@ fn print_report(r: &Report) -> Result<()> {
             l.speedup_vs_refactor
         )?;
     }
+    Ok(())
+}
+
+/// Prints the fits and the scan profile.
+fn print_fit(r: &Report) -> Result<()> {
     let f = &r.fit;
-    outln!()?;
     outln!(
         "Fitting (Levenberg–Marquardt, several starts) to a noisy C-LEM profile of {} samples, r in 0..15 mm",
         f.samples_used
@@ -360,7 +407,11 @@ fn print_report(r: &Report) -> Result<()> {
             r.scan.skipped.as_deref().unwrap_or_default()
         )?,
     }
-    outln!()?;
+    Ok(())
+}
+
+/// Prints marching cubes on POPI.
+fn print_marching_cubes(r: &Report) -> Result<()> {
     match &r.mesh.figures {
         Some(m) => {
             let mc = &m.marching_cubes;
@@ -383,9 +434,18 @@ fn print_report(r: &Report) -> Result<()> {
             r.mesh.skipped.as_deref().unwrap_or_default()
         )?,
     }
-    outln!()?;
+    Ok(())
+}
+
+/// Prints the servo alone and beside the renderer.
+fn print_servo(r: &Report) -> Result<()> {
     outln!(
-        "Servo at 1 kHz running the infraclavicular procedure on the built-in phantom (real-time priority: {})",
+        "Servo at 1 kHz running {} on the built-in phantom (real-time priority: {})",
+        if r.size == "smoke" {
+            "a 5 mm insertion"
+        } else {
+            "the infraclavicular procedure"
+        },
         r.servo.first().is_some_and(|s| s.realtime_priority)
     )?;
     outln!(
@@ -412,7 +472,11 @@ fn print_report(r: &Report) -> Result<()> {
             s.servo.compute_p99_us
         )?;
     }
-    outln!()?;
+    Ok(())
+}
+
+/// Prints the frames at both qualities.
+fn print_render(r: &Report) -> Result<()> {
     outln!(
         "Rendering at 1280×720 offscreen (opaque skin) at full detail (4× MSAA) and light (no MSAA, no back faces of opaque meshes, tissues under the skin decimated), and a moving contact's CPU work per frame"
     )?;
@@ -438,7 +502,11 @@ fn print_report(r: &Report) -> Result<()> {
             )?,
         }
     }
-    outln!()?;
+    Ok(())
+}
+
+/// Prints the B-mode frames.
+fn print_ultrasound(r: &Report) -> Result<()> {
     outln!(
         "Ultrasound (B-mode, CPU) on the built-in phantom, short axis at the insertion site, pressed 8 mm"
     )?;
@@ -449,8 +517,12 @@ fn print_report(r: &Report) -> Result<()> {
             u.median_ms
         )?;
     }
+    Ok(())
+}
+
+/// Prints the patient generator.
+fn print_patients(r: &Report) -> Result<()> {
     let p = &r.patient;
-    outln!()?;
     outln!(
         "Patient generator (clem patient, no --scene), seeds 1-{}: median {:.0} ms, max {:.0} ms per patient, {} redraws",
         p.seeds,

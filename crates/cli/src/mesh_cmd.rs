@@ -172,14 +172,7 @@ fn stem(path: &Path) -> String {
 }
 
 fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
-    let mut landmarks = Vec::new();
-    for text in &args.landmark {
-        let (name, point) = text
-            .split_once('=')
-            .ok_or_else(|| anyhow::anyhow!("--landmark '{text}': expected NAME=X,Y,Z"))?;
-        let p = crate::parse::vec3(point).map_err(|e| anyhow::anyhow!("--landmark {name}: {e}"))?;
-        landmarks.push((name.trim().to_owned(), p));
-    }
+    let landmarks = given_landmarks(args)?;
     let spinner = spinner();
     spinner.set_message(format!("reading {}", args.ct.display()));
     let t = Instant::now();
@@ -192,23 +185,7 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
             values.not_hu(&format!("--ct {}", args.ct.display()))
         );
     }
-    let mut labels = Vec::new();
-    for text in &args.labels {
-        let (file, role) = label_arg(text)?;
-        spinner.set_message(format!("reading {}", file.display()));
-        let table = clem_io::label_table_beside(&file);
-        let names = if table.is_file() {
-            clem_io::read_label_table(&table)?
-        } else {
-            Default::default()
-        };
-        labels.push(LabelMap {
-            name: stem(&file),
-            role,
-            values: read_nifti(&file)?,
-            names,
-        });
-    }
+    let labels = read_labels(args, &spinner)?;
     let read_s = t.elapsed().as_secs_f64();
     let mut options = SceneOptions {
         skin_hu: args.iso.unwrap_or(-300.0),
@@ -221,33 +198,13 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     };
     let t = Instant::now();
     let vessels = match args.vessels {
-        Some(Vessels::Auto) => {
-            let side = args.side.unwrap_or_default();
-            let found = ct_vessels(&ct.volume, &options, side, &mut |step| {
-                spinner.set_message(step.to_owned());
-            })
-            .map_err(|e| {
-                anyhow::anyhow!(
-                    "--ct {} --vessels auto ({} side): {e}",
-                    args.ct.display(),
-                    side.name()
-                )
-            });
-            let found = match found {
-                Ok(found) => found,
-                Err(e) => {
-                    spinner.finish_and_clear();
-                    return Err(e);
-                }
-            };
-            // The caller's landmarks stay; the found ones fill the rest.
-            for (n, p) in &found.landmarks {
-                if !options.landmarks.iter().any(|(m, _)| m == n) {
-                    options.landmarks.push((n.clone(), *p));
-                }
+        Some(Vessels::Auto) => match place_vessels(args, &ct.volume, &mut options, &spinner) {
+            Ok(found) => Some(found),
+            Err(e) => {
+                spinner.finish_and_clear();
+                return Err(e);
             }
-            Some(found)
-        }
+        },
         None => None,
     };
     let vessels_s = t.elapsed().as_secs_f64();
@@ -270,6 +227,94 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
     for w in &ct.warnings {
         eprintln!("warning: {w}");
     }
+    let built = BuiltScene {
+        dir,
+        scene: &scene,
+        report: &report,
+        dims: ct.volume.dims(),
+        vessels: vessels.as_ref(),
+        times_s: [read_s, vessels_s, build_s],
+    };
+    print_scene(args, &built)
+}
+
+/// The `--landmark NAME=X,Y,Z` arguments.
+fn given_landmarks(args: &MeshArgs) -> Result<Vec<(String, clem_geom::DVec3)>> {
+    let mut landmarks = Vec::new();
+    for text in &args.landmark {
+        let (name, point) = text
+            .split_once('=')
+            .ok_or_else(|| anyhow::anyhow!("--landmark '{text}': expected NAME=X,Y,Z"))?;
+        let p = crate::parse::vec3(point).map_err(|e| anyhow::anyhow!("--landmark {name}: {e}"))?;
+        landmarks.push((name.trim().to_owned(), p));
+    }
+    Ok(landmarks)
+}
+
+/// The `--labels FILE[:ROLE]` masks, each with the label table beside it when there is one.
+fn read_labels(args: &MeshArgs, spinner: &ProgressBar) -> Result<Vec<LabelMap>> {
+    let mut labels = Vec::new();
+    for text in &args.labels {
+        let (file, role) = label_arg(text)?;
+        spinner.set_message(format!("reading {}", file.display()));
+        let table = clem_io::label_table_beside(&file);
+        let names = if table.is_file() {
+            clem_io::read_label_table(&table)?
+        } else {
+            Default::default()
+        };
+        labels.push(LabelMap {
+            name: stem(&file),
+            role,
+            values: read_nifti(&file)?,
+            names,
+        });
+    }
+    Ok(labels)
+}
+
+/// `--vessels auto`: the subclavian vessels placed in the CT's own bone and lung; the
+/// landmarks found fill those the caller did not give.
+fn place_vessels(
+    args: &MeshArgs,
+    ct: &Volume<f32>,
+    options: &mut SceneOptions,
+    spinner: &ProgressBar,
+) -> Result<CtVessels> {
+    let side = args.side.unwrap_or_default();
+    let found = ct_vessels(ct, options, side, &mut |step| {
+        spinner.set_message(step.to_owned());
+    })
+    .map_err(|e| {
+        anyhow::anyhow!(
+            "--ct {} --vessels auto ({} side): {e}",
+            args.ct.display(),
+            side.name()
+        )
+    })?;
+    for (n, p) in &found.landmarks {
+        if !options.landmarks.iter().any(|(m, _)| m == n) {
+            options.landmarks.push((n.clone(), *p));
+        }
+    }
+    Ok(found)
+}
+
+/// A scene `clem mesh --scene` has written, with what to report of it.
+struct BuiltScene<'a> {
+    dir: &'a Path,
+    scene: &'a clem_scene::Scene,
+    report: &'a clem_anatomy::SceneReport,
+    dims: [usize; 3],
+    vessels: Option<&'a CtVessels>,
+    /// Reading the CT, placing the vessels, building the scene, s.
+    times_s: [f64; 3],
+}
+
+/// Prints what was written: JSON with `--json`, else a table.
+fn print_scene(args: &MeshArgs, b: &BuiltScene) -> Result<()> {
+    let (dir, scene, report, vessels) = (b.dir, b.scene, b.report, b.vessels);
+    let [read_s, vessels_s, build_s] = b.times_s;
     // The standard landmarks the data did not define and the user did not give.
     let notes: Vec<String> = report
         .notes
@@ -306,13 +351,13 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
             "{}",
             serde_json::json!({
                 "scene": dir.display().to_string(),
-                "dims": ct.volume.dims(),
+                "dims": b.dims,
                 "tissues": tissues,
                 "landmarks": marks,
                 "bone_components": report.bone_components,
                 "lung_components": report.lung_components,
                 "notes": notes,
-                "vessels": vessels.as_ref().map(vessels_json),
+                "vessels": vessels.map(vessels_json),
                 "read_s": read_s,
                 "vessels_s": vessels_s,
                 "build_s": build_s,
@@ -339,7 +384,7 @@ fn run_scene(args: &MeshArgs, dir: &Path) -> Result<()> {
         for n in notes {
             outln!("  note: {n}")?;
         }
-        if let Some(v) = &vessels {
+        if let Some(v) = vessels {
             print_vessels(v, vessels_s)?;
         }
     }

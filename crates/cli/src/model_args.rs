@@ -3,7 +3,7 @@
 use crate::parse;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum};
-use clem_app::material::profile_of_set;
+use clem_app::profile_of_set;
 use clem_io::read_params;
 use clem_model::{AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, Profile};
 use std::path::PathBuf;

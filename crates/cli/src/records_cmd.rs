@@ -314,7 +314,7 @@ fn replay(location: &Location, a: &ReplayArgs) -> Result<()> {
                     sim.scene = Some(PathBuf::from(&log.header.scene));
                 }
                 sim.replay = None;
-                let source = clem_app::replay::ReplaySource {
+                let source = clem_app::ReplaySource {
                     log: temp.clone(),
                     label: format!("procedure {} of {}", stored.id, p.trainee),
                 };
@@ -382,7 +382,7 @@ pub fn record_run(
     let (Some(trainee), Some(rec)) = (&args.trainee, RECORDING.get()) else {
         return Ok(None);
     };
-    let run = clem_app::recording::RunInfo {
+    let run = clem_app::RunInfo {
         trainee: trainee.clone(),
         started_at: rec.started_at.clone(),
         scene: rec.scene.clone(),
@@ -391,8 +391,7 @@ pub fn record_run(
         device_model: args.device_model.name().to_owned(),
     };
     let temporary = log.is_some() && log == rec.temp_log.as_deref();
-    let result =
-        clem_app::recording::record_procedure(&rec.location, &run, summary, log, temporary);
+    let result = clem_app::record_procedure(&rec.location, &run, summary, log, temporary);
     if let Some(temp) = &rec.temp_log {
         let _ = std::fs::remove_file(temp);
     }

@@ -200,7 +200,7 @@ fn add_scene(
         if is_skin && let Some(o) = args.skin_opacity {
             material = material.with_opacity(o as f32);
         }
-        let mesh = clem_app::view3d::display_mesh(&tissue.mesh, is_skin, quality)?;
+        let mesh = clem_app::display_mesh(&tissue.mesh, is_skin, quality)?;
         let handle = gpu.add_mesh(&mesh, material)?;
         if tissue.role == TissueRole::Skin && skin.is_none() {
             skin = Some(handle);

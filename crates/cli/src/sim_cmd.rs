@@ -2,14 +2,14 @@
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use clem_app::material::{MaterialChoice, choose_materials};
 use clem_app::scene_cache::{builtin_scene, default_cache_root};
+use clem_app::{MaterialChoice, choose_materials};
 use clem_haptics::{DeviceModel, VirtualDeviceConfig};
 use clem_io::read_scene;
 use clem_scene::Scene;
-use clem_sim::script::MAX_DURATION_S;
+use clem_sim::script::{MAX_DURATION_S, Script};
 use clem_sim::{
-    HeadlessOptions, RunResult, Script, SessionConfig, read_log, replay, run_driven, run_headless,
+    HeadlessOptions, RunResult, SessionConfig, read_log, replay, run_driven, run_headless,
 };
 use std::path::{Path, PathBuf};
 
@@ -91,10 +91,10 @@ pub struct SimArgs {
     #[arg(long, value_name = "FILE.toml")]
     pub params: Option<PathBuf>,
     /// The set of --params for the needle.
-    #[arg(long, requires = "params", default_value = clem_app::material::NEEDLE_SET)]
+    #[arg(long, requires = "params", default_value = clem_app::NEEDLE_SET)]
     pub needle_set: String,
     /// The set of --params for the fingertip.
-    #[arg(long, requires = "params", default_value = clem_app::material::FINGER_SET)]
+    #[arg(long, requires = "params", default_value = clem_app::FINGER_SET)]
     pub finger_set: String,
     /// The limits of the virtual device: touch (Geomagic Touch), falcon (Novint Falcon),
     /// inverse3 (Haply Inverse3), ideal (none: forces as the tissue makes them). A real
@@ -155,8 +155,8 @@ impl SimArgs {
             plot: None,
             replay: None,
             params: None,
-            needle_set: clem_app::material::NEEDLE_SET.to_owned(),
-            finger_set: clem_app::material::FINGER_SET.to_owned(),
+            needle_set: clem_app::NEEDLE_SET.to_owned(),
+            finger_set: clem_app::FINGER_SET.to_owned(),
             device_model: DeviceModel::Touch,
             json: false,
             trainee: None,
@@ -290,7 +290,7 @@ fn run_driven_cli(
     let skin_point = scene
         .landmark(clem_scene::landmark::INSERTION_SITE)
         .context("the scene has no insertion_site landmark to place the device in front of")?;
-    let origin = skin_point - clem_app::device::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
+    let origin = skin_point - clem_app::REAL_DEVICE_STANDOFF_MM * glam::DVec3::Y;
     if args.device_model != DeviceModel::Touch {
         bail!(
             "--device-model {} sets the virtual device's limits; --device {} reports its own: \
@@ -313,7 +313,7 @@ fn run_driven_cli(
                 udp.local_addr()
             );
             let counters = udp.counters();
-            let mapped = clem_app::device::SceneMappedDevice::front_view(udp, origin);
+            let mapped = clem_app::SceneMappedDevice::front_view(udp, origin);
             (
                 crate::progress::while_running("clem sim", duration_s, || {
                     run_driven(&scene, mapped, config, &options, duration_s)
@@ -322,8 +322,7 @@ fn run_driven_cli(
             )
         }
         other => {
-            let opened =
-                clem_app::device::open_device(other, args.device_model, origin, skin_point)?;
+            let opened = clem_app::open_device(other, args.device_model, origin, skin_point)?;
             (
                 crate::progress::while_running("clem sim", duration_s, || {
                     run_driven(&scene, opened.device, config, &options, duration_s)
@@ -382,7 +381,7 @@ fn report(
     {
         fields.remove("servo");
     }
-    json["params"] = clem_app::material::params_json(args.params.as_deref(), materials);
+    json["params"] = clem_app::params_json(args.params.as_deref(), materials);
     if let Some(n) = peers_rejected {
         json["safety"]["peers_rejected"] = serde_json::json!(n);
     }
@@ -475,7 +474,7 @@ fn refuse_display_options(args: &SimArgs, mode: &str) -> Result<()> {
 
 /// Opens the trainer window.
 /// Opens the trainer window; with `replay`, it starts by playing that session log back.
-pub fn run_window(args: &SimArgs, replay: Option<clem_app::replay::ReplaySource>) -> Result<()> {
+pub fn run_window(args: &SimArgs, replay: Option<clem_app::ReplaySource>) -> Result<()> {
     let device = parse_device(&args.device)?;
     let stereo_name = args.stereo.as_deref().unwrap_or("mono");
     let stereo = clem_render::StereoMode::parse(stereo_name).with_context(|| {
@@ -495,7 +494,7 @@ pub fn run_window(args: &SimArgs, replay: Option<clem_app::replay::ReplaySource>
         stereo,
         skin_opacity,
         quality: args.quality.unwrap_or_default(),
-        records: clem_app::recording::RecordsOptions {
+        records: clem_app::RecordsOptions {
             trainee: args.trainee.clone(),
             db: args.db.clone(),
             params_file: args.params.clone(),

@@ -5,7 +5,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use clem_geom::DVec3;
 use clem_scene::Scene;
-use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene, VeinWall};
+use clem_ultrasound::{
+    Frame, FrameRequest, Imaging, NeedleState, ProbePlane, ProbePose, UltrasoundScene, VeinWall,
+};
 use std::path::PathBuf;
 
 /// The examples at the end of `clem ultrasound --help`.
@@ -101,9 +103,46 @@ fn point(scene: &Scene, text: &str, flag: &str) -> Result<DVec3> {
 
 /// Runs `clem ultrasound`.
 pub fn run(args: &UltrasoundArgs) -> Result<()> {
-    let (width_px, height_px) = size(&args.size)?;
-    let plane = PlaneKind::parse(&args.plane)
+    let plane = ProbePlane::parse(&args.plane)
         .with_context(|| format!("--plane '{}': expected short, long or needle", args.plane))?;
+    let imaging = imaging(args)?;
+    if plane == ProbePlane::Needle && args.needle.is_none() {
+        bail!("--plane needle: needs --needle ENTRY:AIM:DEPTH (the plane holds the needle's axis)");
+    }
+    crate::paths::output_file(&args.out, "--out", &["png"])?;
+    let (scene, _) = crate::sim_cmd::load_scene(
+        crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref(),
+    )?;
+    let probe_point = point(&scene, &args.probe, "--probe")?;
+    let us = UltrasoundScene::new(&scene)?;
+    let needle = match &args.needle {
+        Some(text) => Some(needle(&scene, &us, text)?),
+        None => None,
+    };
+    let pose = us
+        .place_probe(probe_point, plane, needle.as_ref())
+        .with_context(|| format!("--probe '{}'", args.probe))?;
+    let req = FrameRequest {
+        pose,
+        press_mm: args.press_mm,
+        needle,
+        time_s: args.time_s,
+        imaging,
+    };
+    let t = std::time::Instant::now();
+    let frame = us.render(&req)?;
+    let frame_ms = t.elapsed().as_secs_f64() * 1e3;
+    frame
+        .to_image()
+        .save(&args.out)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    print_frame(args, plane, &pose, &frame, frame_ms)
+}
+
+/// The image settings the arguments give, checked (`--press-mm`, `--width-mm`, `--depth-mm`,
+/// `--gain`, `--size`), each refusal naming its flag.
+fn imaging(args: &UltrasoundArgs) -> Result<Imaging> {
+    let (width_px, height_px) = size(&args.size)?;
     if args.press_mm < 0.0 {
         bail!(
             "--press-mm {}: must not be negative (the probe presses into the skin, 0 to 20 mm)",
@@ -134,54 +173,34 @@ pub fn run(args: &UltrasoundArgs) -> Result<()> {
         };
         anyhow::anyhow!("{flag}: {text}")
     })?;
-    if plane == PlaneKind::Needle && args.needle.is_none() {
-        bail!("--plane needle: needs --needle ENTRY:AIM:DEPTH (the plane holds the needle's axis)");
+    Ok(imaging)
+}
+
+/// The needle `--needle ENTRY:AIM:DEPTH` describes in `scene`.
+fn needle(scene: &Scene, us: &UltrasoundScene, text: &str) -> Result<NeedleState> {
+    let parts: Vec<&str> = text.split(':').collect();
+    let [entry, aim, depth] = parts[..] else {
+        bail!("--needle '{text}': expected ENTRY:AIM:DEPTH (e.g. insertion_site:vein_target:35)");
+    };
+    let entry = point(scene, entry, "--needle entry")?;
+    let aim = point(scene, aim, "--needle aim")?;
+    let depth =
+        crate::parse::finite(depth).map_err(|e| anyhow::anyhow!("--needle '{text}': depth {e}"))?;
+    if depth < 0.0 {
+        bail!("--needle '{text}': the depth {depth} mm must not be negative");
     }
-    crate::paths::output_file(&args.out, "--out", &["png"])?;
-    let (scene, _) = crate::sim_cmd::load_scene(
-        crate::patient_cmd::scene_dir(args.scene.as_deref(), args.patient)?.as_deref(),
-    )?;
-    let probe_point = point(&scene, &args.probe, "--probe")?;
-    let us = UltrasoundScene::new(&scene)?;
-    let needle = match &args.needle {
-        Some(text) => {
-            let parts: Vec<&str> = text.split(':').collect();
-            let [entry, aim, depth] = parts[..] else {
-                bail!(
-                    "--needle '{text}': expected ENTRY:AIM:DEPTH (e.g. insertion_site:vein_target:35)"
-                );
-            };
-            let entry = point(&scene, entry, "--needle entry")?;
-            let aim = point(&scene, aim, "--needle aim")?;
-            let depth = crate::parse::finite(depth)
-                .map_err(|e| anyhow::anyhow!("--needle '{text}': depth {e}"))?;
-            if depth < 0.0 {
-                bail!("--needle '{text}': the depth {depth} mm must not be negative");
-            }
-            Some(
-                us.needle(entry, aim, depth)
-                    .with_context(|| format!("--needle '{text}'"))?,
-            )
-        }
-        None => None,
-    };
-    let pose = us
-        .place_probe(probe_point, plane, needle.as_ref())
-        .with_context(|| format!("--probe '{}'", args.probe))?;
-    let req = FrameRequest {
-        pose,
-        press_mm: args.press_mm,
-        needle,
-        time_s: args.time_s,
-        imaging,
-    };
-    let t = std::time::Instant::now();
-    let frame = us.render(&req)?;
-    let frame_ms = t.elapsed().as_secs_f64() * 1e3;
-    frame
-        .to_image()
-        .save(&args.out)
-        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    us.needle(entry, aim, depth)
+        .with_context(|| format!("--needle '{text}'"))
+}
+
+/// Prints what the frame shows: JSON with `--json`, else one line.
+fn print_frame(
+    args: &UltrasoundArgs,
+    plane: ProbePlane,
+    pose: &ProbePose,
+    frame: &Frame,
+    frame_ms: f64,
+) -> Result<()> {
     let wall = match frame.vein_wall {
         VeinWall::Untouched => serde_json::json!("untouched"),
         VeinWall::Tenting(mm) => serde_json::json!({ "tenting_mm": mm }),

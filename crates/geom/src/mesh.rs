@@ -75,6 +75,49 @@ impl TriMesh {
         })
     }
 
+    /// The closed axis-aligned box `lo`–`hi`, mm: its 8 corners (corner `c` takes `hi` on the
+    /// axes whose bit is set in `c`: x bit 0, y bit 1, z bit 2) and 12 triangles wound
+    /// outwards.
+    ///
+    /// # Errors
+    /// When a corner is not finite or the box is empty on an axis (`hi` not above `lo`).
+    pub fn closed_box(lo: DVec3, hi: DVec3) -> Result<Self, GeomError> {
+        let size = hi - lo;
+        for (name, value) in [
+            ("box size x", size.x),
+            ("box size y", size.y),
+            ("box size z", size.z),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(GeomError::BadLength { name, value });
+            }
+        }
+        let corners = (0..8)
+            .map(|c| {
+                DVec3::new(
+                    if c & 1 == 0 { lo.x } else { hi.x },
+                    if c & 2 == 0 { lo.y } else { hi.y },
+                    if c & 4 == 0 { lo.z } else { hi.z },
+                )
+            })
+            .collect();
+        let triangles = vec![
+            [0, 2, 1],
+            [1, 2, 3],
+            [4, 5, 6],
+            [5, 7, 6],
+            [0, 1, 4],
+            [1, 5, 4],
+            [2, 6, 3],
+            [3, 6, 7],
+            [0, 4, 2],
+            [2, 4, 6],
+            [1, 3, 5],
+            [3, 7, 5],
+        ];
+        Self::new(corners, triangles)
+    }
+
     /// A flat rectangular patch in the z = 0 plane: `nx × ny` vertices at `spacing_mm`, vertex
     /// `(i, j)` at `(i·h, j·h, 0)` with index `j·nx + i`, two triangles per cell, normals +z.
     pub fn planar_grid(nx: usize, ny: usize, spacing_mm: f64) -> Result<Self, GeomError> {

@@ -224,26 +224,7 @@ mod tests {
 
     /// A closed axis-aligned box [0, 10]³ with outward triangles.
     fn cube() -> TriMesh {
-        let p = (0..8)
-            .map(|c| {
-                DVec3::new((c & 1) as f64, ((c >> 1) & 1) as f64, ((c >> 2) & 1) as f64) * 10.0
-            })
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
-        TriMesh::new(p, t).unwrap()
+        TriMesh::closed_box(DVec3::ZERO, DVec3::splat(10.0)).unwrap()
     }
 
     #[test]

@@ -7,6 +7,36 @@ use std::time::{Duration, Instant};
 /// crates it drives, or a sentence).
 pub type BenchResult<T> = Result<T, Box<dyn std::error::Error + Send + Sync>>;
 
+/// How much a measurement function repeats, and on what sizes: `clem bench --smoke` (every
+/// path once, on small inputs, in seconds: the test suite's run), `--quick` (tens of seconds
+/// to minutes) or the full run (the figures a note reports).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchSize {
+    /// Every measurement once, on the smallest inputs: shows the paths work, times nothing
+    /// worth reporting.
+    Smoke,
+    /// Fewer repetitions and smaller sizes than [`BenchSize::Full`].
+    Quick,
+    /// The repetitions and sizes the reported figures come from.
+    Full,
+}
+
+impl BenchSize {
+    /// The value for this size: `smoke`, `quick` or `full`.
+    pub fn pick<T>(self, smoke: T, quick: T, full: T) -> T {
+        match self {
+            Self::Smoke => smoke,
+            Self::Quick => quick,
+            Self::Full => full,
+        }
+    }
+
+    /// The size's name, as `clem bench --json` reports it: `smoke`, `quick` or `full`.
+    pub fn name(self) -> &'static str {
+        self.pick("smoke", "quick", "full")
+    }
+}
+
 /// Median wall time of `reps` runs of `f` (at least one), after one warm-up run.
 ///
 /// `f` is given the run's index, `0..reps`, and `usize::MAX` for the warm-up, so that a

@@ -156,11 +156,6 @@ impl<T> Volume<T> {
         &mut self.data
     }
 
-    /// Takes the samples out.
-    pub fn into_data(self) -> Vec<T> {
-        self.data
-    }
-
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.data.len()

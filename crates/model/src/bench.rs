@@ -5,11 +5,12 @@
 //! here is asserted anywhere.
 
 use crate::fit::{FitModel, ProfileSample, fit};
+use crate::scan::{ScanOptions, ScanSurface, profile_from_scans};
 use crate::{
     ClemProfile, Contact, Deformer, LemMaterial, LemSolver, LemTopology, Press, Profile,
-    ScanOptions, ScanSurface, deform_brute_force_into, profile_from_scans,
+    deform_brute_force_into,
 };
-use clem_geom::timing::{BenchResult, median_time, ms};
+use clem_geom::timing::{BenchResult, BenchSize, median_time, ms};
 use clem_geom::{DVec3, TriMesh};
 use serde::Serialize;
 
@@ -52,7 +53,7 @@ pub struct DeformerFigures {
 ///
 /// # Errors
 /// When the grid or the profile cannot be built (`side` < 2).
-pub fn deformer(side: usize, quick: bool) -> BenchResult<DeformerFigures> {
+pub fn deformer(side: usize, size: BenchSize) -> BenchResult<DeformerFigures> {
     let mesh = TriMesh::planar_grid(side, side, SPACING_MM)?;
     let rest = mesh.positions();
     let profile = bench_profile()?;
@@ -70,11 +71,11 @@ pub fn deformer(side: usize, quick: bool) -> BenchResult<DeformerFigures> {
         }
     };
     let in_range = deformer.apply_many(&[contact(0)]).len();
-    let indexed = median_time(if quick { 50 } else { 200 }, |k| {
+    let indexed = median_time(size.pick(3, 50, 200), |k| {
         deformer.apply_many(&[contact(k)]);
     });
     let mut out = vec![DVec3::ZERO; rest.len()];
-    let brute = median_time(if quick { 5 } else { 15 }, |k| {
+    let brute = median_time(size.pick(1, 5, 15), |k| {
         deform_brute_force_into(rest, &profile, &[contact(k)], &mut out);
     });
     Ok(DeformerFigures {
@@ -114,14 +115,14 @@ pub struct LemFigures {
 ///
 /// # Errors
 /// When the grid cannot be built or does not factor.
-pub fn lem(side: usize, quick: bool) -> BenchResult<LemFigures> {
+pub fn lem(side: usize, size: BenchSize) -> BenchResult<LemFigures> {
     let material = LemMaterial {
         young_mpa: 0.05,
         length_mm: 10.0,
         tension_n_per_mm: 0.045,
     };
     let topology = LemTopology::grid(side, side, SPACING_MM, material.length_mm)?;
-    let reps = if quick { 5 } else { 11 };
+    let reps = size.pick(1, 5, 11);
     let mut solver = None;
     let factor = median_time(reps.min(5), |_| {
         solver = LemSolver::new(topology.clone(), material, &[]).ok();
@@ -196,7 +197,7 @@ pub(crate) fn noise(seed: &mut u64) -> f64 {
 ///
 /// # Errors
 /// When a fit fails.
-pub fn fitting(quick: bool) -> BenchResult<FitFigures> {
+pub fn fitting(size: BenchSize) -> BenchResult<FitFigures> {
     let truth = bench_profile()?;
     let mut seed = 42;
     let samples: Vec<ProfileSample> = (0..FIT_SAMPLES)
@@ -208,7 +209,7 @@ pub fn fitting(quick: bool) -> BenchResult<FitFigures> {
             }
         })
         .collect();
-    let reps = if quick { 5 } else { 21 };
+    let reps = size.pick(1, 5, 21);
     let mut last = None;
     let clem = median_time(reps, |_| {
         last = Some(fit(&samples, FitModel::Clem, 15.0));
@@ -264,7 +265,7 @@ fn chest_vertex(mesh: &TriMesh) -> Option<(DVec3, DVec3)> {
 ///
 /// # Errors
 /// When the mesh has no forward-facing chest vertex or a profile cannot be measured.
-pub fn scan_profile(torso: TriMesh, quick: bool) -> BenchResult<ScanFigures> {
+pub fn scan_profile(torso: TriMesh, size: BenchSize) -> BenchResult<ScanFigures> {
     let (contact, normal) = chest_vertex(&torso).ok_or("no forward-facing chest vertex")?;
     let mut deformer = Deformer::new(torso.positions(), bench_profile()?)?;
     deformer.apply(contact, contact - TORSO_PRESS_MM * normal);
@@ -274,7 +275,7 @@ pub fn scan_profile(torso: TriMesh, quick: bool) -> BenchResult<ScanFigures> {
     let rest = ScanSurface::Mesh(torso);
     let pressed = ScanSurface::Mesh(pressed);
     let options = ScanOptions::default();
-    let reps = if quick { 3 } else { 11 };
+    let reps = size.pick(1, 3, 11);
     let time = |pressed: &ScanSurface| -> BenchResult<(f64, usize)> {
         let mut last = None;
         let t = median_time(reps, |_| {
@@ -302,14 +303,14 @@ mod tests {
     fn the_indexed_deformer_touches_only_the_vertices_within_reach() {
         // A 100 × 100 grid at 0.5 mm: the disc of R = 15 mm around the contact holds about
         // π·15²/0.25 = 2827 vertices; all 10 000 lie in the grid.
-        let f = deformer(100, true).unwrap();
+        let f = deformer(100, BenchSize::Smoke).unwrap();
         assert_eq!(f.vertices, 10_000);
         assert!((2600..3100).contains(&f.in_range), "{}", f.in_range);
     }
 
     #[test]
     fn the_fits_use_every_sample() {
-        let f = fitting(true).unwrap();
+        let f = fitting(BenchSize::Smoke).unwrap();
         assert_eq!(f.samples_used, FIT_SAMPLES);
     }
 }

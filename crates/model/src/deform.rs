@@ -253,14 +253,6 @@ impl<P: Profile> Deformer<P> {
         std::mem::swap(&mut self.displaced, &mut self.in_range);
         &self.changed
     }
-
-    /// The vertices reported by the last call, as one index range covering them all (for a
-    /// renderer that uploads one contiguous slice); `None` when nothing changed.
-    pub fn changed_range(&self) -> Option<std::ops::Range<usize>> {
-        let first = *self.changed.iter().min()? as usize;
-        let last = *self.changed.iter().max()? as usize;
-        Some(first..last + 1)
-    }
 }
 
 #[cfg(test)]

@@ -15,7 +15,7 @@
 //! ```
 //!
 //! Multiplying (2) by `A_i` gives a symmetric positive definite `K = diag(E A_i / L_i) + k·Lap`.
-//! [`lem::LemSolver`] factors it once (sparse Cholesky) and solves each contact from two
+//! [`LemSolver`] factors it once (sparse Cholesky) and solves each contact from two
 //! columns of `K⁻¹`; see its docs.
 //!
 //! # C-LEM (the paper's eqs. 15–18)
@@ -28,7 +28,7 @@
 //! ```
 //!
 //! [`ClemProfile`] holds it, refusing parameter sets whose weight is not finite or exceeds
-//! [`profile::MAX_WEIGHT`] on `[0, R]`; [`Deformer`] applies it.
+//! [`MAX_WEIGHT`] on `[0, R]`; [`Deformer`] applies it.
 //!
 //! # Continuum solution
 //!
@@ -42,21 +42,90 @@
 //!
 //! [`ContinuumProfile`] holds it; it gives the haptic stiffness from the same parameters as the
 //! shape.
+//!
+//! # Examples
+//!
+//! The Deformer on a patch of skin, pressed 3 mm by a needle (the shipped needle set's
+//! profile): the vertex under the tool follows it, one 10 mm away follows by the profile's
+//! weight, and only the vertices within the 15 mm cut-off are moved.
+//!
+//! ```
+//! use clem_geom::{DVec3, TriMesh};
+//! use clem_model::{ContinuumProfile, Deformer, Profile};
+//!
+//! // 61 × 61 vertices at 1 mm in the z = 0 plane; vertex (i, j) at (i, j, 0) mm.
+//! let skin = TriMesh::planar_grid(61, 61, 1.0)?;
+//! // λ = 6.5 mm, contact radius 0.55 mm, cut-off R = 15 mm (params/default.toml's needle).
+//! let profile = ContinuumProfile::new(6.5, 0.55, 15.0)?;
+//! let mut deformer = Deformer::new(skin.shared_positions().clone(), profile)?;
+//! let centre = DVec3::new(30.0, 30.0, 0.0);
+//! let moved = deformer.apply(centre, centre - 3.0 * DVec3::Z).len();
+//! let at = |dx: usize| deformer.positions()[30 * 61 + 30 + dx];
+//! assert!((at(0).z + 3.0).abs() < 1e-12);
+//! let w10 = deformer.profile().weight(10.0);
+//! assert!((at(10).z + 3.0 * w10).abs() < 1e-12 && w10 > 0.05 && w10 < 0.5);
+//! assert_eq!(at(20).z, 0.0);
+//! // Only the disk of radius 15 mm moved: about π 15² of the 3721 vertices.
+//! assert!(moved > 650 && moved < 760, "{moved}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! The discrete LEM solved exactly (sparse Cholesky) for one element pressed 2 mm, beside the
+//! continuum solution of the same material (λ = sqrt(k L0 / E) = 6.5 mm): 5 mm from the press
+//! the two agree within a few per cent.
+//!
+//! ```
+//! use clem_model::{ContinuumProfile, LemMaterial, LemSolver, LemTopology, Press, Profile};
+//!
+//! let material = LemMaterial { young_mpa: 0.02, length_mm: 10.0, tension_n_per_mm: 0.085 };
+//! let grid = LemTopology::grid(61, 61, 1.0, material.length_mm)?;
+//! let mut solver = LemSolver::new(grid, material, &[])?;
+//! let centre = 30 * 61 + 30;
+//! let s = solver.solve(&[Press::depth(centre, 2.0)], false)?;
+//! assert!((s.dl_mm[centre] + 2.0).abs() < 1e-12);
+//! assert!(s.forces_n[0] > 0.0, "the tool pushes in");
+//! // One 1 mm² element is a disk of radius 1/√π mm.
+//! let continuum = ContinuumProfile::from_material(&material, 1.0 / std::f64::consts::PI.sqrt(), 30.0)?;
+//! let discrete = s.dl_mm[centre + 5] / s.dl_mm[centre];
+//! let analytic = continuum.weight(5.0);
+//! assert!((discrete / analytic - 1.0).abs() < 0.1, "{discrete} vs {analytic}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+//!
+//! A fit: C-LEM's parameters recovered from a profile sampled every 0.25 mm.
+//!
+//! ```
+//! use clem_model::fit::{FitModel, ProfileSample, fit};
+//! use clem_model::{ClemProfile, Profile};
+//!
+//! let truth = ClemProfile::new(0.001, 0.2, 0.0, 15.0)?;
+//! let samples: Vec<ProfileSample> = (0..=60)
+//!     .map(|k| {
+//!         let r_mm = 0.25 * f64::from(k);
+//!         ProfileSample { r_mm, weight: truth.weight(r_mm) }
+//!     })
+//!     .collect();
+//! let found = fit(&samples, FitModel::Clem, 15.0)?;
+//! assert!(found.rmse < 1e-6, "{}", found.rmse);
+//! let c1 = found.value("c1").unwrap();
+//! assert!((c1 - 0.2).abs() < 1e-4, "{c1}");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
+#[cfg(feature = "bench")]
 pub mod bench;
-pub mod deform;
+mod deform;
 mod exp;
 pub mod fit;
-pub mod lem;
-pub mod profile;
+mod lem;
+mod profile;
 pub mod scan;
 
 pub use deform::{
     Contact, Deformer, deform_brute_force, deform_brute_force_into, deformed_position,
 };
-pub use lem::{LemError, LemSolution, LemSolver, LemTopology, Press};
+pub use lem::{DEFAULT_CACHE_COLUMNS, LemError, LemSolution, LemSolver, LemTopology, Press};
 pub use profile::{
-    AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, LemMaterial, Profile,
-    ProfileError,
+    AnyProfile, ClemProfile, ContinuumProfile, DEFAULT_RADIUS_MM, LemMaterial, MAX_WEIGHT, Profile,
+    ProfileError, clem_exponent,
 };
-pub use scan::{ScanError, ScanOptions, ScanProfile, ScanSurface, profile_from_scans};

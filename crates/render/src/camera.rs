@@ -212,16 +212,6 @@ impl Camera {
         }
     }
 
-    /// Pans so that what was under the mouse follows it: a drag of `(dx_px, dy_px)` (y down) in
-    /// a view `viewport_height_px` high moves the scene at the target plane with the pointer.
-    pub fn pan_pixels(&mut self, dx_px: f64, dy_px: f64, viewport_height_px: f64) {
-        if viewport_height_px > 0.0 {
-            let mm_per_px =
-                2.0 * self.distance_mm * (0.5 * self.fov_y_rad).tan() / viewport_height_px;
-            self.pan(-dx_px * mm_per_px, dy_px * mm_per_px);
-        }
-    }
-
     /// Multiplies the distance by `factor` (< 1 moves in), keeping it at least 1 mm.
     pub fn zoom(&mut self, factor: f64) {
         if factor.is_finite() && factor > 0.0 {

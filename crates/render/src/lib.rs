@@ -12,7 +12,7 @@
 //!   ([`primitives`]).
 //! - Lighting: two-sided Blinn-Phong with a headlight at the camera and a fill light from
 //!   above-left; 4× MSAA.
-//! - Transparency: every mesh with opacity < 1 goes through weighted blended OIT ([`oit`],
+//! - Transparency: every mesh with opacity < 1 goes through weighted blended OIT (the `oit` module,
 //!   McGuire & Bavoil 2013), so the skin can be made see-through over the vessels without
 //!   sorting.
 //! - [`Camera`] (orbit/pan/zoom, `front`/`oblique` presets), [`StereoMode`] and
@@ -37,35 +37,59 @@
 //! `update_egui_texture_from_wgpu_texture(&device, out.view(), FilterMode::Linear, id)`.
 //! Inside an `egui_wgpu::CallbackTrait::prepare`, [`Renderer::encode`] records into the
 //! `egui_encoder` instead. The output texture is `Rgba8UnormSrgb`, which egui samples correctly.
+//!
+//! # Example
+//!
+//! A skin-coloured ball rendered offscreen (on Mesa's lavapipe where there is no GPU) and
+//! read back as pixels:
+//!
+//! ```
+//! use clem_geom::DVec3;
+//! use clem_render::primitives::uv_sphere_mesh;
+//! use clem_render::{Camera, FrameDesc, Material, OffscreenRenderer};
+//!
+//! let mut renderer = OffscreenRenderer::new()?;
+//! let ball = uv_sphere_mesh(DVec3::ZERO, 60.0, 24, 48)?;
+//! renderer.add_mesh(&ball, Material::opaque([0.92, 0.74, 0.64]))?;
+//! let (lo, hi) = renderer.scene_bounds().expect("one mesh");
+//! let desc = FrameDesc::new(160, 120, Camera::front(lo, hi, 160.0 / 120.0));
+//! let image = renderer.render_image(&desc)?;
+//! let [r, _, b, _] = image.get_pixel(80, 60).0;
+//! assert!(r > b + 30, "skin in the middle: {r} vs {b}");
+//! assert_ne!(image.get_pixel(0, 0).0, image.get_pixel(80, 60).0, "background in the corner");
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
-pub mod camera;
+mod camera;
 mod error;
 mod frame;
-pub mod material;
+mod material;
 mod mesh;
-pub mod normals;
-pub mod offscreen;
-pub mod oit;
+mod normals;
+mod offscreen;
+mod oit;
 mod passes;
 mod pipelines;
 pub mod primitives;
-pub mod quality;
+mod quality;
 mod renderer;
 mod skin_upload;
-pub mod stereo;
+mod stereo;
 mod targets;
 
 pub use camera::{Camera, ViewPreset};
 pub use error::RenderError;
 pub use frame::{DEFAULT_EYE_SEPARATION_MM, FrameDesc, FrameStats};
-pub use material::Material;
+pub use material::{Material, linear_to_srgb, palette, srgb_to_linear};
 pub use mesh::MeshHandle;
 pub use normals::VertexNormals;
 pub use offscreen::{FrameTiming, HeadlessGpu, OffscreenRenderer, headless_gpu, save_png};
-pub use quality::{Quality, QualityChoice, is_cpu_adapter};
+pub use quality::{
+    LIGHT_RELATIVE_ERROR, LIGHT_TISSUE_TRIANGLES, Quality, QualityChoice, is_cpu_adapter,
+};
 pub use renderer::{OutputTexture, Renderer, RendererOptions};
 pub use skin_upload::{RUN_GAP, SkinUploader, UploadStats};
-pub use stereo::{Eye, EyeView, StereoMode, StereoRig};
+pub use stereo::{Eye, EyeView, StereoMode, StereoRig, off_axis_projection};
 
 /// Re-exported so that callers name the same wgpu and image versions.
 pub use {image, wgpu};

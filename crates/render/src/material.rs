@@ -3,7 +3,7 @@
 /// How a mesh looks: base colour, opacity and visibility.
 ///
 /// Meshes with `opacity < 1` are drawn in the order-independent transparent pass
-/// ([`crate::oit`]); `opacity <= 0` or `visible == false` draws nothing.
+/// (weighted blended order-independent transparency); `opacity <= 0` or `visible == false` draws nothing.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Material {
     /// Base (diffuse) colour as sRGB-encoded components in `[0, 1]`, as a colour picker shows it.

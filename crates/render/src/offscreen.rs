@@ -203,11 +203,6 @@ impl OffscreenRenderer {
         )
     }
 
-    /// The renderer, for meshes and materials (also reachable through `Deref`).
-    pub fn renderer_mut(&mut self) -> &mut Renderer {
-        &mut self.renderer
-    }
-
     fn ensure_readback(&mut self, width: u32, height: u32) {
         if self
             .readback

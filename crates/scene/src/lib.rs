@@ -29,6 +29,33 @@
 //! ```
 //!
 //! [`SceneFile::parse`] reads the TOML text (pure, so it can be fuzzed).
+//!
+//! # Example
+//!
+//! A scene of one tissue and two landmarks, and the description a `scene.toml` holds:
+//!
+//! ```
+//! use clem_geom::{DVec3, TriMesh};
+//! use clem_scene::{Scene, SceneFile, Tissue, TissueRole, landmark};
+//!
+//! let skin = TriMesh::closed_box(DVec3::ZERO, DVec3::splat(100.0))?;
+//! let mut scene = Scene {
+//!     name: "block".to_owned(),
+//!     tissues: vec![Tissue::new("skin", TissueRole::Skin, skin)],
+//!     landmarks: Vec::new(),
+//! };
+//! scene.set_landmark(landmark::INSERTION_SITE, DVec3::new(50.0, 0.0, 50.0));
+//! assert_eq!(scene.skin()?.name, "skin");
+//! assert_eq!(scene.bounds(), Some((DVec3::ZERO, DVec3::splat(100.0))));
+//! assert_eq!(scene.landmark("insertion_site"), Some(DVec3::new(50.0, 0.0, 50.0)));
+//!
+//! let file = SceneFile::parse(
+//!     "name = 'block'\n[[tissue]]\nname = 'skin'\nrole = 'skin'\nmesh = 'skin.ply'\n",
+//! )?;
+//! assert_eq!(file.tissues[0].role, TissueRole::Skin);
+//! assert!(SceneFile::parse("[[tissue]]\nrole = 'liver'\n").is_err());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
 
 use clem_geom::{DVec3, TriMesh};
 use serde::{Deserialize, Serialize};

@@ -1,7 +1,8 @@
 //! The servo's timing figures while it runs a procedure; `clem bench` runs this (alone and
 //! with a busy render thread beside it, which the caller starts) and prints what it returns.
 
-use crate::{HeadlessOptions, Script, SessionConfig, SimError, run_headless};
+use crate::script::Script;
+use crate::{HeadlessOptions, SessionConfig, SimError, run_headless};
 use clem_haptics::ServoStats;
 use clem_scene::Scene;
 use serde::Serialize;

@@ -1,8 +1,3 @@
-//! The session as the servo's force field: it runs the session every tick on the servo
-//! thread, publishes the latest [`Snapshot`] for the frame thread through a lock-free slot, and
-//! hands every tick and event to the recorder through a bounded channel (never blocking:
-//! records that do not fit are counted as dropped).
-
 use crate::record::{Record, TickRecord};
 use crate::session::{Session, Snapshot};
 use crate::trace::TickFacts;
@@ -13,6 +8,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// The servo-side half.
+///
+/// The session as the servo's force field: it runs the session every tick on the servo
+/// thread, publishes the latest [`Snapshot`] for the frame thread through a lock-free slot, and
+/// hands every tick and event to the recorder through a bounded channel (never blocking:
+/// records that do not fit are counted as dropped).
 pub struct SessionField {
     session: Session,
     snapshot: SlotWriter<Snapshot>,

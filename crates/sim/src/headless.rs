@@ -1,9 +1,5 @@
-//! Headless runs: a script drives a virtual device through the real 1 kHz servo thread while
-//! this thread plays the frame loop (deforming the skin at 60 Hz); and replays of recorded
-//! sessions. A run can write the force trace (`HeadlessOptions::trace`, [`crate::trace`]).
-
 use crate::SimError;
-use crate::live::{LiveClock, LiveEnd, LiveOptions, LiveSession, LogTarget};
+use crate::live::{LiveClock, LiveEnd, LiveOptions, LiveSession, LogTarget, SIMULATED_TICK_S};
 use crate::mapping::HapticMapping;
 use crate::metrics::Metrics;
 use crate::probe::ProbePlacement;
@@ -24,7 +20,7 @@ use std::time::{Duration, Instant};
 pub struct HeadlessOptions {
     /// Write the session log here (JSON Lines).
     pub log: Option<PathBuf>,
-    /// Write the force trace here (CSV, one row per servo tick: [`crate::trace`]).
+    /// Write the force trace here (CSV, one row per servo tick: [`crate::TraceRow`]).
     pub trace: Option<PathBuf>,
     /// What names the scene in the log (`"builtin"` or its folder).
     pub scene_label: String,
@@ -97,49 +93,59 @@ pub struct TraceSummary {
 /// the log fails mid-run, the servo's watchdog ramps the force to zero, the run stops (within
 /// [`FLUSH_EVERY`](crate::record::FLUSH_EVERY) and the ramp's duration of the failed write)
 /// and the error is [`SimError::Recording`].
+///
+/// Headless runs: a script drives a virtual device through the real 1 kHz servo thread while
+/// this thread plays the frame loop (deforming the skin at 60 Hz); and replays of recorded
+/// sessions. A run can write the force trace (`HeadlessOptions::trace`, [`crate::TraceRow`]).
 pub fn run_headless(
     scene: &Scene,
     script: &Script,
     config: SessionConfig,
     options: &HeadlessOptions,
 ) -> Result<RunResult, SimError> {
-    let (device, duration_s, probes) = scripted_device(scene, script, options, VirtualClock::Real)?;
+    run_scripted(scene, script, config, options, LiveClock::RealTime)
+}
+
+/// `script` on `scene` through the virtual device of `options`, its hand moved along the
+/// script's plan (refused when longer than `options.max_duration_s`) on `clock`: in real time
+/// ([`run_headless`]) or on exact simulated ticks ([`crate::run_simulated`]). The run ends
+/// `linger_s` after the outcome, or 0.5 s after the plan's end.
+pub(crate) fn run_scripted(
+    scene: &Scene,
+    script: &Script,
+    config: SessionConfig,
+    options: &HeadlessOptions,
+    clock: LiveClock,
+) -> Result<RunResult, SimError> {
+    let trajectory = script.plan(scene)?;
+    trajectory.check_duration(options.max_duration_s)?;
     let run = RunLength {
-        until_s: duration_s + 0.5,
+        until_s: trajectory.duration_s() + 0.5,
         stop_at_outcome: true,
     };
+    let probes = trajectory.probes().to_vec();
+    let device = VirtualDevice::scripted_poses(
+        VirtualDeviceConfig {
+            initial_position_mm: trajectory.start_mm(),
+            clock: match clock {
+                LiveClock::RealTime => VirtualClock::Real,
+                LiveClock::Simulated => VirtualClock::Stepped {
+                    dt_s: SIMULATED_TICK_S,
+                },
+            },
+            ..options.device.clone()
+        },
+        move |t| trajectory.at(t),
+    );
     run_device(
         scene,
         Box::new(device),
         config,
         options,
         run,
-        LiveClock::RealTime,
+        clock,
         &probes,
     )
-}
-
-/// The virtual device of `options` on `clock`, its hand moved along `script`'s plan on
-/// `scene` (refused when longer than `options.max_duration_s`), and the plan's duration, s.
-pub(crate) fn scripted_device(
-    scene: &Scene,
-    script: &Script,
-    options: &HeadlessOptions,
-    clock: VirtualClock,
-) -> Result<(VirtualDevice, f64, Vec<ProbePlacement>), SimError> {
-    let trajectory = script.plan(scene)?;
-    trajectory.check_duration(options.max_duration_s)?;
-    let duration_s = trajectory.duration_s();
-    let probes = trajectory.probes().to_vec();
-    let device = VirtualDevice::scripted_poses(
-        VirtualDeviceConfig {
-            initial_position_mm: trajectory.start_mm(),
-            clock,
-            ..options.device.clone()
-        },
-        move |t| trajectory.at(t),
-    );
-    Ok((device, duration_s, probes))
 }
 
 /// Runs the session on `scene` for `duration_s` with `device` (in the scene frame) moved by

@@ -1,16 +1,3 @@
-//! One runtime for a running procedure, whoever shows it: the window, the headless runs (real
-//! time and simulated), the frame-cost measurement and `clem bench` all hold a
-//! [`LiveSession`]. It starts the servo on a device with a [`Session`] mapped for that device,
-//! keeps the deformed skin ([`SkinView`]), the session log ([`Recorder`]) and the force trace's
-//! pairing ([`Tracer`]); restarts an attempt; applies a parameter set (the session's
-//! [`HapticMapping`] is derived again, in [`Session::new`], the one place the rendered
-//! stiffnesses are set); and per frame gives the snapshot, the servo's post-safety state and
-//! the exact skin vertices that moved.
-//!
-//! The servo runs either on its own real-time thread ([`LiveClock::RealTime`]) or, for
-//! `clem sim --fast`, tick by tick on this thread at exact 1 ms steps of simulated time
-//! ([`LiveClock::Simulated`], [`LiveSession::advance_to`]).
-
 use crate::SimError;
 use crate::field::{SessionField, SessionView, session_field};
 use crate::layers::TissueIndex;
@@ -64,7 +51,7 @@ pub struct LogTarget {
 /// How a [`LiveSession`] runs.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct LiveOptions {
-    /// The servo (its record channel is set by the live session: every tick, [`SERVO_STATES`]).
+    /// The servo (its record channel is set by the live session: every tick, [`crate::SERVO_STATES`]).
     pub servo: ServoConfig,
     /// Which clock.
     pub clock: LiveClock,
@@ -139,6 +126,19 @@ impl std::fmt::Debug for LiveEnd {
 }
 
 /// A running procedure: the servo on a device with a session, the skin view, the log.
+///
+/// One runtime for a running procedure, whoever shows it: the window, the headless runs (real
+/// time and simulated), the frame-cost measurement and `clem bench` all hold a
+/// [`LiveSession`]. It starts the servo on a device with a [`Session`] mapped for that device,
+/// keeps the deformed skin ([`SkinView`]), the session log ([`Recorder`]) and the force trace's
+/// pairing ([`Tracer`]); restarts an attempt; applies a parameter set (the session's
+/// [`HapticMapping`] is derived again, in [`Session::new`], the one place the rendered
+/// stiffnesses are set); and per frame gives the snapshot, the servo's post-safety state and
+/// the exact skin vertices that moved.
+///
+/// The servo runs either on its own real-time thread ([`LiveClock::RealTime`]) or, for
+/// `clem sim --fast`, tick by tick on this thread at exact 1 ms steps of simulated time
+/// ([`LiveClock::Simulated`], [`LiveSession::advance_to`]).
 pub struct LiveSession {
     index: Arc<TissueIndex>,
     config: SessionConfig,

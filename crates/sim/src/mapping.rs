@@ -1,29 +1,5 @@
-//! The haptic mapping: how the tissue's forces are rendered on a device with limits.
-//!
-//! A real device cannot render every tissue's force as it is: the Geomagic Touch's peak is
-//! 3.3 N and it renders at most 1.02 N/mm stably, while pressing the skin over the clavicle
-//! down to the bone takes about 3.7 N and the bone itself is stiffer than the device. Clamping
-//! alone flattens the curve, so the contrast the trainee must learn (the knee where the bone is
-//! reached) vanishes. The mapping, derived once per session from the device's
-//! [`Capabilities`] and the scene's force range, instead scales each tool's forces and bounds
-//! the stiffnesses, so that every contrast is felt below the limits:
-//!
-//! - **the finger**: its scale puts the knee (the skin's stiffness times the depth of the
-//!   stiff layer under [`clavicle_point`](clem_scene::landmark::CLAVICLE_POINT)) at
-//!   [`KNEE_FRACTION`] of the peak force, and the bone layer's stiffness is the stiffest the
-//!   device renders ([`Capabilities::max_stiffness_n_per_mm`]), at least the skin's, so that
-//!   the slope past the knee is at least twice the skin's;
-//! - **the needle**: its scale keeps the largest force an insertion makes
-//!   ([`needle_peak_n`]) below [`NEEDLE_PEAK_FRACTION`] of the peak (on the Touch this is
-//!   1: the needle is rendered as the tissue makes it), and the bone's contact stiffness is
-//!   bounded by what the device renders beside the shaft's presliding spring;
-//! - **damping**: each tool's rendered damping is at least [`PASSIVITY_MARGIN`] × `K T / 2`
-//!   for its stiffest rendered layer `K` at the servo period `T` (Colgate & Schenkel,
-//!   "Passivity of a class of sampled-data systems: application to haptic interfaces",
-//!   J. Robotic Systems 14(1), 1997: a virtual wall `K, B` sampled at `T` needs damping
-//!   beyond `K T / 2`).
-//!
-//! Forces are scaled before the servo's safety filter, whose clamp stays the last guard.
+//! How the tissue's forces are mapped to the device that renders them (its force and
+//! stiffness limits): [`HapticMapping`] and the numbers it is built from.
 
 use crate::palpation::PalpationParams;
 use crate::session::SkinMechanics;
@@ -53,6 +29,33 @@ pub const DEFAULT_KNEE_DEPTH_MM: f64 = 5.0;
 const NEEDLE_TRAVEL_MM: f64 = 40.0;
 
 /// How the session's forces are rendered on one device.
+///
+/// The haptic mapping: how the tissue's forces are rendered on a device with limits.
+///
+/// A real device cannot render every tissue's force as it is: the Geomagic Touch's peak is
+/// 3.3 N and it renders at most 1.02 N/mm stably, while pressing the skin over the clavicle
+/// down to the bone takes about 3.7 N and the bone itself is stiffer than the device. Clamping
+/// alone flattens the curve, so the contrast the trainee must learn (the knee where the bone is
+/// reached) vanishes. The mapping, derived once per session from the device's
+/// [`Capabilities`] and the scene's force range, instead scales each tool's forces and bounds
+/// the stiffnesses, so that every contrast is felt below the limits:
+///
+/// - **the finger**: its scale puts the knee (the skin's stiffness times the depth of the
+///   stiff layer under [`clavicle_point`](clem_scene::landmark::CLAVICLE_POINT)) at
+///   [`KNEE_FRACTION`] of the peak force, and the bone layer's stiffness is the stiffest the
+///   device renders ([`Capabilities::max_stiffness_n_per_mm`]), at least the skin's, so that
+///   the slope past the knee is at least twice the skin's;
+/// - **the needle**: its scale keeps the largest force an insertion makes
+///   ([`needle_peak_n`]) below [`NEEDLE_PEAK_FRACTION`] of the peak (on the Touch this is
+///   1: the needle is rendered as the tissue makes it), and the bone's contact stiffness is
+///   bounded by what the device renders beside the shaft's presliding spring;
+/// - **damping**: each tool's rendered damping is at least [`PASSIVITY_MARGIN`] × `K T / 2`
+///   for its stiffest rendered layer `K` at the servo period `T` (Colgate & Schenkel,
+///   "Passivity of a class of sampled-data systems: application to haptic interfaces",
+///   J. Robotic Systems 14(1), 1997: a virtual wall `K, B` sampled at `T` needs damping
+///   beyond `K T / 2`).
+///
+/// Forces are scaled before the servo's safety filter, whose clamp stays the last guard.
 #[derive(Debug, Clone, PartialEq)]
 pub struct HapticMapping {
     /// The device's name.

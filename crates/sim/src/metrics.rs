@@ -1,30 +1,3 @@
-//! What a clinical teacher reads after a session: the outcome, complications, attempts,
-//! redirections, time to flashback, depth, angles, and a score.
-//!
-//! **Outcome.** `arterial_puncture` or `pneumothorax` if either happened (the first one),
-//! otherwise `success` once the vein's lumen is reached (flashback), otherwise `aborted` when
-//! the run was stopped by the safety layer or the user, otherwise `no_target`.
-//!
-//! **Score** (0–100), written down so teachers can argue with it: 0 for any outcome other than
-//! `success`; for a success, 100 minus 15 per extra skin puncture (attempts beyond the first),
-//! minus 5 per redirection, minus 10 when the insertion angle to the skin exceeds 45° (a steep
-//! needle heads for the pleura), minus 10 when the needle points more than 30° away from the
-//! sternal notch (the landmark the infraclavicular approach aims at), never below 0.
-//!
-//! Where the rules come from: the landmark infraclavicular technique enters 1–2 cm below the
-//! clavicle at the junction of its medial and middle thirds and aims the needle at the
-//! suprasternal notch, kept flat against the chest wall (Braner et al., "Central venous
-//! catheterization — subclavian vein", N Engl J Med 2007;357:e26); complications and failures
-//! rise with the number of needle passes (Mansfield et al., N Engl J Med 1994;331:1735–8),
-//! hence the deductions per attempt and redirection. The weights (15, 5, 10) and the angle
-//! limits (45°, 30°) are chosen, not published: the technique names a direction, not a
-//! tolerance. The notch angle is the needle's heading along the skin: the needle and the
-//! direction to the notch, both projected onto the skin's tangent plane at the entry. Aiming
-//! at the notch is a direction on the chest; the needle must also descend to the vein, which
-//! the angle to the skin measures, so the 3D angle between them would penalise every needle
-//! that reaches a vein (the generated patients' textbook lines lie within 42° of the skin and
-//! 20° of the notch, `clem_anatomy::patient`).
-
 use serde::{Deserialize, Serialize};
 
 /// How a session ended.
@@ -63,6 +36,33 @@ impl Outcome {
 pub const NEAR_MISS_RANGE_MM: f64 = 30.0;
 
 /// The session's numbers. `Copy`, so the servo thread can publish it every tick.
+///
+/// What a clinical teacher reads after a session: the outcome, complications, attempts,
+/// redirections, time to flashback, depth, angles, and a score.
+///
+/// **Outcome.** `arterial_puncture` or `pneumothorax` if either happened (the first one),
+/// otherwise `success` once the vein's lumen is reached (flashback), otherwise `aborted` when
+/// the run was stopped by the safety layer or the user, otherwise `no_target`.
+///
+/// **Score** (0–100), written down so teachers can argue with it: 0 for any outcome other than
+/// `success`; for a success, 100 minus 15 per extra skin puncture (attempts beyond the first),
+/// minus 5 per redirection, minus 10 when the insertion angle to the skin exceeds 45° (a steep
+/// needle heads for the pleura), minus 10 when the needle points more than 30° away from the
+/// sternal notch (the landmark the infraclavicular approach aims at), never below 0.
+///
+/// Where the rules come from: the landmark infraclavicular technique enters 1–2 cm below the
+/// clavicle at the junction of its medial and middle thirds and aims the needle at the
+/// suprasternal notch, kept flat against the chest wall (Braner et al., "Central venous
+/// catheterization — subclavian vein", N Engl J Med 2007;357:e26); complications and failures
+/// rise with the number of needle passes (Mansfield et al., N Engl J Med 1994;331:1735–8),
+/// hence the deductions per attempt and redirection. The weights (15, 5, 10) and the angle
+/// limits (45°, 30°) are chosen, not published: the technique names a direction, not a
+/// tolerance. The notch angle is the needle's heading along the skin: the needle and the
+/// direction to the notch, both projected onto the skin's tangent plane at the entry. Aiming
+/// at the notch is a direction on the chest; the needle must also descend to the vein, which
+/// the angle to the skin measures, so the 3D angle between them would penalise every needle
+/// that reaches a vein (the generated patients' textbook lines lie within 42° of the skin and
+/// 20° of the notch, `clem_anatomy::patient`).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Metrics {
     /// Skin punctures.
@@ -102,7 +102,7 @@ pub struct Metrics {
 }
 
 impl Metrics {
-    /// The outcome (see the [module docs](self)).
+    /// The outcome (see [`Metrics`]).
     pub fn outcome(&self) -> Outcome {
         if let Some(first) = self.first_complication {
             first
@@ -150,7 +150,7 @@ impl Metrics {
         Some(self.flashback_s? - self.first_contact_s.unwrap_or(0.0))
     }
 
-    /// The score (see the [module docs](self)).
+    /// The score (see [`Metrics`]).
     pub fn score(&self) -> f64 {
         if self.outcome() != Outcome::Success {
             return 0.0;

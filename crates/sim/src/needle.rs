@@ -41,6 +41,11 @@ use glam::DQuat;
 /// The needle's direction in the tool frame: the stylus points along its −z axis.
 pub const NEEDLE_AXIS: DVec3 = DVec3::NEG_Z;
 
+/// The needle's outer radius, mm: an 18 G introducer needle is 1.27 mm across (ISO 9626's
+/// nominal outer diameter for 18 G). The 3D view draws it at this radius and the ultrasound
+/// images a reflector of this radius.
+pub const NEEDLE_RADIUS_MM: f64 = 0.635;
+
 /// How far behind the tip the skin is looked for along the axis, mm.
 const LOOK_BACK_MM: f64 = 40.0;
 
@@ -207,11 +212,6 @@ impl Needle {
     /// The tissue table.
     pub fn model(&self) -> &NeedleModel {
         &self.model
-    }
-
-    /// The skin's outward normal at the current entry point.
-    pub fn entry_normal(&self) -> DVec3 {
-        self.normal
     }
 
     /// Forgets any contact (e.g. when the tool switches to palpation).

@@ -1,21 +1,21 @@
-//! A recorded session played back as a haptic device: each servo read returns the next tool
-//! state of the log, in order, so a [`LiveSession`](crate::LiveSession) on it runs the recorded
-//! procedure again with everything the window shows (the skin, the needle, the force trace,
-//! the outcome). On the simulated clock (exact 1 ms ticks, as [`crate::run_simulated`] records)
-//! the servo sees the recorded positions at the recorded steps and the session repeats the
-//! recorded one exactly; on the real-time clock the steps vary by some µs, so the velocity the
-//! servo estimates (and with it friction and damping) differs slightly, as in the real-time
-//! runs themselves. [`crate::replay`] stays the exact recomputation of a log's metrics.
-//!
-//! After the last recorded tick the device holds the last state (the tool stays where the
-//! procedure ended). The forces commanded are dropped: nobody holds this device.
-
 use crate::SimError;
 use crate::record::Log;
 use clem_geom::DVec3;
 use clem_haptics::{Capabilities, DeviceError, HapticDevice, ToolState};
 
-/// The log's tool states as a device (see the [module docs](self)).
+/// The log's tool states as a device.
+///
+/// A recorded session played back as a haptic device: each servo read returns the next tool
+/// state of the log, in order, so a [`LiveSession`](crate::LiveSession) on it runs the recorded
+/// procedure again with everything the window shows (the skin, the needle, the force trace,
+/// the outcome). On the simulated clock (exact 1 ms ticks, as [`crate::run_simulated`] records)
+/// the servo sees the recorded positions at the recorded steps and the session repeats the
+/// recorded one exactly; on the real-time clock the steps vary by some µs, so the velocity the
+/// servo estimates (and with it friction and damping) differs slightly, as in the real-time
+/// runs themselves. [`crate::replay`] stays the exact recomputation of a log's metrics.
+///
+/// After the last recorded tick the device holds the last state (the tool stays where the
+/// procedure ended). The forces commanded are dropped: nobody holds this device.
 #[derive(Debug, Clone)]
 pub struct PlaybackDevice {
     states: Vec<ToolState>,
@@ -48,15 +48,6 @@ impl PlaybackDevice {
     /// How long the recording lasts at the servo's 1 kHz, s.
     pub fn duration_s(&self) -> f64 {
         self.states.len() as f64 * 1e-3
-    }
-
-    /// The tool tip's recorded positions, mm (every `every`-th tick), for drawing its path.
-    pub fn path_mm(&self, every: usize) -> Vec<DVec3> {
-        self.states
-            .iter()
-            .step_by(every.max(1))
-            .map(|s| s.position_mm)
-            .collect()
     }
 }
 

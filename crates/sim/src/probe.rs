@@ -1,8 +1,3 @@
-//! Where the ultrasound probe was, over a session: the placements a script's `probe` steps make
-//! or the trainer's probe tool takes, kept in the session log (a `probe` line each) so that a
-//! replay shows the images the trainee saw. The image itself is `clem-ultrasound`'s: this is
-//! only the pose, in the scene frame.
-
 use clem_geom::DVec3;
 use serde::{Deserialize, Serialize};
 
@@ -41,6 +36,11 @@ impl ProbePlane {
 }
 
 /// The probe put on the skin at session time `t_s` (it stays there until the next placement).
+///
+/// Where the ultrasound probe was, over a session: the placements a script's `probe` steps make
+/// or the trainer's probe tool takes, kept in the session log (a `probe` line each) so that a
+/// replay shows the images the trainee saw. The image itself is `clem-ultrasound`'s: this is
+/// only the pose, in the scene frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ProbePlacement {
     /// Session time, s.

@@ -1,24 +1,3 @@
-//! Recording a session as JSON Lines, and reading it back for replay.
-//!
-//! One JSON object per line:
-//! - `{"kind":"header","version":2,"clem":"0.1.0","scene":"…","config":{…},"config_hash":"…"}`
-//!   first;
-//! - `{"kind":"tick","n":…,"dt":…,"p":[x,y,z],"q":[x,y,z,w],"v":[x,y,z],"b":…,"f":[x,y,z]}`
-//!   for every servo tick (1 kHz): the tool state the session was given and the force it
-//!   returned. f64 values are written in the shortest form that reads back to the same bits,
-//!   so a replay is exact;
-//! - `{"kind":"event","t":…,"event":"…"}` for every needle event;
-//! - `{"kind":"aborted","n":…}` when the user or the safety layer stopped the session;
-//! - `{"kind":"summary",…}` with the metrics when the run ends normally.
-//!
-//! The recorder thread writes to the file whenever it has caught up with the records, and at
-//! least every [`FLUSH_EVERY`], so a killed run leaves a log that reads back up to its last
-//! complete line ([`read_log`] ignores a torn last line), and a failing write (a full disk) is
-//! seen within that time: the thread then stops, raises [`Recorder::failure_flag`] (which
-//! [`crate::SessionField::watch_recorder`] turns into stale inputs, so the servo's watchdog
-//! ramps the force to zero) and [`Recorder::finish`] returns [`SimError::Recording`] naming the
-//! file and the OS's cause.
-
 use crate::SimError;
 use crate::needle::NeedleEvent;
 use crate::probe::{ProbePlacement, ProbePlane};
@@ -182,6 +161,27 @@ pub fn event_name(e: &NeedleEvent) -> String {
 }
 
 /// Writes records to a JSON Lines file on its own thread.
+///
+/// Recording a session as JSON Lines, and reading it back for replay.
+///
+/// One JSON object per line:
+/// - `{"kind":"header","version":2,"clem":"0.1.0","scene":"…","config":{…},"config_hash":"…"}`
+///   first;
+/// - `{"kind":"tick","n":…,"dt":…,"p":[x,y,z],"q":[x,y,z,w],"v":[x,y,z],"b":…,"f":[x,y,z]}`
+///   for every servo tick (1 kHz): the tool state the session was given and the force it
+///   returned. f64 values are written in the shortest form that reads back to the same bits,
+///   so a replay is exact;
+/// - `{"kind":"event","t":…,"event":"…"}` for every needle event;
+/// - `{"kind":"aborted","n":…}` when the user or the safety layer stopped the session;
+/// - `{"kind":"summary",…}` with the metrics when the run ends normally.
+///
+/// The recorder thread writes to the file whenever it has caught up with the records, and at
+/// least every [`FLUSH_EVERY`], so a killed run leaves a log that reads back up to its last
+/// complete line ([`read_log`] ignores a torn last line), and a failing write (a full disk) is
+/// seen within that time: the thread then stops, raises [`Recorder::failure_flag`] (which
+/// [`crate::SessionField::watch_recorder`] turns into stale inputs, so the servo's watchdog
+/// ramps the force to zero) and [`Recorder::finish`] returns [`SimError::Recording`] naming the
+/// file and the OS's cause.
 #[derive(Debug)]
 pub struct Recorder {
     thread: Option<std::thread::JoinHandle<Result<u64, SimError>>>,
@@ -201,9 +201,9 @@ impl Recorder {
         records: Receiver<Record>,
         summary: Receiver<serde_json::Value>,
     ) -> Result<Self, SimError> {
-        let failed = |cause: std::io::Error| SimError::Recording {
+        let failed = |source: std::io::Error| SimError::Recording {
             path: path.to_path_buf(),
-            cause,
+            source,
         };
         let file = std::fs::File::create(path).map_err(failed)?;
         let mut out = std::io::BufWriter::new(file);
@@ -215,9 +215,9 @@ impl Recorder {
         let thread = std::thread::Builder::new()
             .name("clem-recorder".to_owned())
             .spawn(move || {
-                write_loop(&mut out, &records, &summary).map_err(|cause| {
+                write_loop(&mut out, &records, &summary).map_err(|source| {
                     thread_flag.store(true, Ordering::Release);
-                    SimError::Recording { path: p, cause }
+                    SimError::Recording { path: p, source }
                 })
             })
             .map_err(failed)?;
@@ -252,7 +252,7 @@ impl Recorder {
             Some(Ok(r)) => r,
             Some(Err(_)) => Err(SimError::Recording {
                 path: self.path.clone(),
-                cause: std::io::Error::other("the recorder thread panicked"),
+                source: std::io::Error::other("the recorder thread panicked"),
             }),
             None => Ok(0),
         }
@@ -348,14 +348,18 @@ pub struct Log {
 /// malformed line elsewhere is an error naming the file and line.
 pub fn read_log(path: &Path) -> Result<Log, SimError> {
     let bad = |line: usize, what: String| {
-        SimError::Io(format!("{}: line {line}: {what}", path.display()))
+        SimError::BadFile(format!("{}: line {line}: {what}", path.display()))
     };
-    let file =
-        std::fs::File::open(path).map_err(|e| SimError::Io(format!("{}: {e}", path.display())))?;
+    let unread = |source| SimError::File {
+        what: "",
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(unread)?;
     let lines: Vec<String> = std::io::BufReader::new(file)
         .lines()
         .collect::<Result<_, _>>()
-        .map_err(|e| SimError::Io(format!("{}: {e}", path.display())))?;
+        .map_err(unread)?;
     let mut header = None;
     let mut log = Log {
         header: Header {

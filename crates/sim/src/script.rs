@@ -586,35 +586,12 @@ mod tests {
     /// A closed box of skin, 100 mm a side, with an entry on its y = 0 face and a target
     /// inside.
     fn box_scene() -> Scene {
-        let p = (0..8)
-            .map(|c| {
-                DVec3::new(
-                    f64::from(c & 1),
-                    f64::from((c >> 1) & 1),
-                    f64::from((c >> 2) & 1),
-                ) * 100.0
-            })
-            .collect();
-        let t = vec![
-            [0, 2, 1],
-            [1, 2, 3],
-            [4, 5, 6],
-            [5, 7, 6],
-            [0, 1, 4],
-            [1, 5, 4],
-            [2, 6, 3],
-            [3, 6, 7],
-            [0, 4, 2],
-            [2, 4, 6],
-            [1, 3, 5],
-            [3, 7, 5],
-        ];
         Scene {
             name: "box".to_owned(),
             tissues: vec![clem_scene::Tissue::new(
                 "skin",
                 clem_scene::TissueRole::Skin,
-                clem_geom::TriMesh::new(p, t).unwrap(),
+                clem_geom::TriMesh::closed_box(DVec3::ZERO, DVec3::splat(100.0)).unwrap(),
             )],
             landmarks: vec![
                 ("insertion_site".to_owned(), DVec3::new(50.0, 0.0, 50.0)),

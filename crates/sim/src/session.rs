@@ -1,7 +1,3 @@
-//! One training session: the tool (needle or palpating finger) against the scene, tick by
-//! tick, with its metrics. Deterministic: the same sequence of tool states and time steps
-//! gives the same forces, events and metrics (which is what replay relies on).
-
 use crate::SimError;
 use crate::layers::TissueIndex;
 use crate::mapping::HapticMapping;
@@ -96,7 +92,7 @@ pub mod shipped {
 }
 
 impl SkinMechanics {
-    /// The shipped sets `needle` and `finger` ([`shipped`]).
+    /// The shipped sets `needle` and `finger` (those of `params/default.toml`).
     pub fn shipped() -> Result<Self, SimError> {
         let set = |name: &str, (lambda, a, r, k): (f64, f64, f64, f64)| {
             let profile = ContinuumProfile::new(lambda, a, r)
@@ -215,6 +211,10 @@ pub struct Snapshot {
 }
 
 /// The session.
+///
+/// One training session: the tool (needle or palpating finger) against the scene, tick by
+/// tick, with its metrics. Deterministic: the same sequence of tool states and time steps
+/// gives the same forces, events and metrics (which is what replay relies on).
 #[derive(Debug)]
 pub struct Session {
     index: Arc<TissueIndex>,

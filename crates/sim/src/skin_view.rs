@@ -1,11 +1,11 @@
-//! The skin as drawn: the C-LEM Deformer applied to the skin mesh with the same contact the
-//! servo renders the force of, so what is seen is what is felt.
-
 use crate::session::{SkinMechanics, Snapshot, ToolMode};
 use clem_geom::{DVec3, GeomError, TriMesh};
 use clem_model::{AnyProfile, Deformer};
 
 /// The deformed skin, updated from the servo's latest [`Snapshot`] once per frame.
+///
+/// The skin as drawn: the C-LEM Deformer applied to the skin mesh with the same contact the
+/// servo renders the force of, so what is seen is what is felt.
 #[derive(Debug)]
 pub struct SkinView {
     deformer: Deformer<AnyProfile>,

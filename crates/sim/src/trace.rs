@@ -1,38 +1,6 @@
-//! The force trace: one row per servo tick with what the tissue did and what the device was
-//! commanded, as CSV (`docs/trace.md`).
-//!
-//! ```text
-//! time_s,tool,depth_mm,force_n,rendered_force_n,tissue,event
-//! 1.234000,needle,3.0512,1.52480,0.60992,,
-//! 1.235000,needle,3.0612,0.40210,0.16084,skin,puncture:skin
-//! ```
-//!
-//! - `time_s`: the servo's time of the tick, s (1 kHz: one row every ≈ 1 ms).
-//! - `tool`: `needle`, `finger`, or empty before the session's first tick.
-//! - `depth_mm`: the tool's travel past the rest skin surface along its axis, mm (the needle:
-//!   from the skin point first touched, along the press or, once through, along the insertion
-//!   axis; the finger: how deep it presses the skin along the skin's normal); 0 while the tool
-//!   touches nothing.
-//! - `force_n`: the tissue's force on the tool along that axis, N, positive against the motion
-//!   (the needle: resisting insertion; the finger: the skin pushing back).
-//! - `rendered_force_n`: the force the servo commanded to the device on that tick (after the
-//!   haptic mapping and the safety filter), along the same axis, N.
-//! - `tissue`: the tissue at the needle tip once it is through the skin (lowercase role name);
-//!   empty outside the body, while the skin tents, and for the finger.
-//! - `event`: empty, or the tick's events joined with `;`: `skin_contact`, `puncture:TISSUE`
-//!   (the skin or a membrane gives way: `puncture:skin`, `puncture:muscle` for the fascia,
-//!   `puncture:vein`, …), `bone_contact`, `flashback`, `arterial_puncture`, `pneumothorax`,
-//!   `withdrawn`. Entering the vein is `puncture:vein;flashback`, the artery
-//!   `puncture:artery;arterial_puncture`, the pleura `puncture:lung;pneumothorax`.
-//!
-//! The per-tick facts of the session reach the frame thread without allocating on the servo
-//! thread: [`crate::SessionField`] sends a [`TickFacts`] (`Copy`) per tick over a bounded
-//! channel ([`trace_channel`]), and the frame loop's [`Tracer`] pairs each with the servo's
-//! [`ServoState`] of the same tick.
-
-use crate::SimError;
 use crate::needle::{NeedleEvent, needle_direction};
 use crate::session::{Snapshot, ToolMode};
+use crate::{SimError, TraceRowError};
 use clem_geom::DVec3;
 use clem_haptics::{ServoState, ToolState};
 use clem_scene::TissueRole;
@@ -176,7 +144,39 @@ impl TickFacts {
     }
 }
 
-/// One row of the trace (see the [module docs](self)).
+/// One row of the trace.
+///
+/// The force trace: one row per servo tick with what the tissue did and what the device was
+/// commanded, as CSV (`docs/trace.md`).
+///
+/// ```text
+/// time_s,tool,depth_mm,force_n,rendered_force_n,tissue,event
+/// 1.234000,needle,3.0512,1.52480,0.60992,,
+/// 1.235000,needle,3.0612,0.40210,0.16084,skin,puncture:skin
+/// ```
+///
+/// - `time_s`: the servo's time of the tick, s (1 kHz: one row every ≈ 1 ms).
+/// - `tool`: `needle`, `finger`, or empty before the session's first tick.
+/// - `depth_mm`: the tool's travel past the rest skin surface along its axis, mm (the needle:
+///   from the skin point first touched, along the press or, once through, along the insertion
+///   axis; the finger: how deep it presses the skin along the skin's normal); 0 while the tool
+///   touches nothing.
+/// - `force_n`: the tissue's force on the tool along that axis, N, positive against the motion
+///   (the needle: resisting insertion; the finger: the skin pushing back).
+/// - `rendered_force_n`: the force the servo commanded to the device on that tick (after the
+///   haptic mapping and the safety filter), along the same axis, N.
+/// - `tissue`: the tissue at the needle tip once it is through the skin (lowercase role name);
+///   empty outside the body, while the skin tents, and for the finger.
+/// - `event`: empty, or the tick's events joined with `;`: `skin_contact`, `puncture:TISSUE`
+///   (the skin or a membrane gives way: `puncture:skin`, `puncture:muscle` for the fascia,
+///   `puncture:vein`, …), `bone_contact`, `flashback`, `arterial_puncture`, `pneumothorax`,
+///   `withdrawn`. Entering the vein is `puncture:vein;flashback`, the artery
+///   `puncture:artery;arterial_puncture`, the pleura `puncture:lung;pneumothorax`.
+///
+/// The per-tick facts of the session reach the frame thread without allocating on the servo
+/// thread: [`crate::SessionField`] sends a [`TickFacts`] (`Copy`) per tick over a bounded
+/// channel ([`trace_channel`]), and the frame loop's [`Tracer`] pairs each with the servo's
+/// [`ServoState`] of the same tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TraceRow {
     /// Servo time, s.
@@ -232,36 +232,43 @@ impl TraceRow {
     }
 
     /// Reads one CSV line (without its newline).
-    pub fn parse_csv(line: &str) -> Result<Self, String> {
+    ///
+    /// # Errors
+    /// When the line is not a trace row; [`TraceRowError`] says which column is wrong.
+    pub fn parse_csv(line: &str) -> Result<Self, TraceRowError> {
         let fields: Vec<&str> = line.split(',').collect();
         let [time, tool, depth, force, rendered, tissue, event] = fields[..] else {
-            return Err(format!("expected 7 columns, found {}", fields.len()));
+            return Err(TraceRowError::Columns(fields.len()));
         };
-        let number = |name: &str, text: &str| -> Result<f64, String> {
+        let number = |column: &'static str, text: &str| -> Result<f64, TraceRowError> {
             text.parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| format!("{name} '{text}' is not a finite number"))
+                .ok_or_else(|| TraceRowError::NotFinite {
+                    column,
+                    text: text.to_owned(),
+                })
         };
         let tool = match tool {
             "needle" => Some(ToolMode::Needle),
             "finger" => Some(ToolMode::Palpate),
             "" => None,
-            other => return Err(format!("tool '{other}': expected needle, finger or empty")),
+            other => return Err(TraceRowError::Tool(other.to_owned())),
         };
         let tissue = match tissue {
             "" => None,
-            name => Some(role_named(name).ok_or_else(|| format!("unknown tissue '{name}'"))?),
+            name => Some(role_named(name).ok_or_else(|| TraceRowError::Tissue(name.to_owned()))?),
         };
         let mut events = [None, None];
         if !event.is_empty() {
             let names: Vec<&str> = event.split(';').collect();
             if names.len() > events.len() {
-                return Err(format!("more than two events in '{event}'"));
+                return Err(TraceRowError::TooManyEvents(event.to_owned()));
             }
             for (slot, name) in events.iter_mut().zip(names) {
-                *slot =
-                    Some(TraceEvent::parse(name).ok_or_else(|| format!("unknown event '{name}'"))?);
+                *slot = Some(
+                    TraceEvent::parse(name).ok_or_else(|| TraceRowError::Event(name.to_owned()))?,
+                );
             }
         }
         Ok(Self {
@@ -408,7 +415,7 @@ pub struct TraceFile {
 impl TraceFile {
     /// Creates (or truncates) `path` and writes the header.
     pub fn create(path: &Path) -> Result<Self, SimError> {
-        let fail = |e: std::io::Error| trace_error(path, &e);
+        let fail = |e: std::io::Error| trace_error(path, e);
         let file = std::fs::File::create(path).map_err(fail)?;
         Ok(Self {
             path: path.to_path_buf(),
@@ -420,7 +427,7 @@ impl TraceFile {
     pub fn write(&mut self, row: &TraceRow) -> Result<(), SimError> {
         self.writer
             .write(row)
-            .map_err(|e| trace_error(&self.path, &e))
+            .map_err(|e| trace_error(&self.path, e))
     }
 
     /// Flushes the file; returns its path and the rows written.
@@ -431,37 +438,50 @@ impl TraceFile {
             .finish()
             .and_then(|w| w.into_inner().map_err(std::io::IntoInnerError::into_error))
             .and_then(|f| f.sync_all())
-            .map_err(|e| trace_error(&path, &e))?;
+            .map_err(|e| trace_error(&path, e))?;
         Ok((path, rows))
     }
 }
 
-fn trace_error(path: &Path, e: &std::io::Error) -> SimError {
-    SimError::Io(format!("cannot write the trace {}: {e}", path.display()))
+fn trace_error(path: &Path, source: std::io::Error) -> SimError {
+    SimError::File {
+        what: "cannot write the trace",
+        path: path.to_path_buf(),
+        source,
+    }
 }
 
 /// Reads a trace file: the exact header, then rows. Errors name the file and the line.
 pub fn read_trace(path: &Path) -> Result<Vec<TraceRow>, SimError> {
     let shown = path.display();
-    let file = std::fs::File::open(path)
-        .map_err(|e| SimError::Io(format!("cannot read the trace {shown}: {e}")))?;
+    let unread = |source| SimError::File {
+        what: "cannot read the trace",
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(unread)?;
     let mut rows = Vec::new();
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
-        let line = line.map_err(|e| SimError::Io(format!("cannot read the trace {shown}: {e}")))?;
+        let line = line.map_err(unread)?;
         if i == 0 {
             if line != TRACE_HEADER {
-                return Err(SimError::Io(format!(
+                return Err(SimError::BadFile(format!(
                     "{shown} is not a clem trace: its first line is not '{TRACE_HEADER}'"
                 )));
             }
             continue;
         }
-        let row = TraceRow::parse_csv(&line)
-            .map_err(|e| SimError::Io(format!("{shown} line {}: {e}", i + 1)))?;
+        let row = TraceRow::parse_csv(&line).map_err(|source| SimError::TraceLine {
+            path: path.to_path_buf(),
+            line: i + 1,
+            source,
+        })?;
         rows.push(row);
     }
     if rows.is_empty() && std::fs::metadata(path).is_ok_and(|m| m.len() == 0) {
-        return Err(SimError::Io(format!("{shown} is empty, not a clem trace")));
+        return Err(SimError::BadFile(format!(
+            "{shown} is empty, not a clem trace"
+        )));
     }
     Ok(rows)
 }

@@ -4,7 +4,7 @@
 
 use clem_anatomy::builtin_scene;
 use clem_scene::landmark;
-use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene};
+use clem_ultrasound::{FrameRequest, Imaging, ProbePlane, UltrasoundScene};
 use criterion::{Criterion, criterion_group, criterion_main};
 
 fn frames(c: &mut Criterion) {
@@ -19,7 +19,7 @@ fn frames(c: &mut Criterion) {
         eprintln!("skipped: the built-in scene has no skin or insertion site");
         return;
     };
-    let Ok(pose) = us.place_probe(site, PlaneKind::Short, None) else {
+    let Ok(pose) = us.place_probe(site, ProbePlane::Short, None) else {
         eprintln!("skipped: the probe cannot be placed at the insertion site");
         return;
     };

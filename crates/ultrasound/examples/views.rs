@@ -3,7 +3,7 @@
 
 use clem_anatomy::builtin_scene;
 use clem_scene::landmark;
-use clem_ultrasound::{FrameRequest, Imaging, PlaneKind, UltrasoundScene};
+use clem_ultrasound::{FrameRequest, Imaging, ProbePlane, UltrasoundScene};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let dir = std::env::args().nth(1).unwrap_or_else(|| ".".to_owned());
@@ -35,22 +35,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         height_px: 384,
         ..Imaging::default()
     };
-    let shots: Vec<(&str, clem_geom::DVec3, PlaneKind, f64, Option<f64>)> = vec![
-        ("short", site, PlaneKind::Short, 0.0, None),
-        ("long", site, PlaneKind::Long, 0.0, None),
-        ("compressed", site, PlaneKind::Short, 8.0, None),
-        ("clavicle", clav, PlaneKind::Short, 0.0, None),
+    let shots: Vec<(&str, clem_geom::DVec3, ProbePlane, f64, Option<f64>)> = vec![
+        ("short", site, ProbePlane::Short, 0.0, None),
+        ("long", site, ProbePlane::Long, 0.0, None),
+        ("compressed", site, ProbePlane::Short, 8.0, None),
+        ("clavicle", clav, ProbePlane::Short, 0.0, None),
         (
             "needle",
             clem_geom::DVec3::new((site.x + vein.x) / 2.0, site.y, (site.z + vein.z) / 2.0),
-            PlaneKind::Needle,
+            ProbePlane::Needle,
             0.0,
             Some(0.0),
         ),
         (
             "tent",
             clem_geom::DVec3::new((site.x + vein.x) / 2.0, site.y, (site.z + vein.z) / 2.0),
-            PlaneKind::Needle,
+            ProbePlane::Needle,
             0.0,
             Some(-8.0),
         ),

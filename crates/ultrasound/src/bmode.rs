@@ -29,12 +29,12 @@ use crate::press::{
     ARTERIAL_MEAN_MMHG, ARTERIAL_PULSE_MMHG, ARTERY_KP_MMHG, FLOOR_MAX_MM, HEART_RATE_HZ,
     LineCompression, ProbeMaterial, VEIN_KP_MMHG, VENOUS_PRESSURE_MMHG, area_ratio,
 };
-use crate::probe::{PlaneKind, ProbePose, skin_point, tube_frame};
+use crate::probe::{ProbePlane, ProbePose, skin_point, tube_frame};
 use crate::speckle::{septa, speckle};
 use clem_geom::{DVec3, RayCaster, RayHit, TriMesh};
 use clem_scene::{Scene, TissueRole};
-use clem_sim::NeedleModel;
 use clem_sim::layers::{Layers, TissueIndex};
+use clem_sim::tissue::NeedleModel;
 use rayon::prelude::*;
 
 /// The scan starts this far behind the rest face (outside the body), mm, so that every tissue
@@ -52,9 +52,6 @@ const PULSE_SIGMA_MM: f64 = 0.2;
 /// Reflection of the probe face for the A-lines' round trips (chosen: the lens and matching
 /// layers return about half of the amplitude).
 const FACE_REFLECTION: f64 = 0.5;
-
-/// The needle's outer radius, mm (18 G: 1.27 mm across, ISO 9626).
-pub const NEEDLE_RADIUS_MM: f64 = 0.635;
 
 /// The elevation beam's Gaussian σ, mm: a linear array's slice thickness at its elevation
 /// focus is about 1 mm (FWHM 1.4 mm with σ = 0.6 mm; Goldstein & Madrazo, "Slice-thickness
@@ -467,7 +464,7 @@ impl UltrasoundScene {
     pub fn place_probe(
         &self,
         point: DVec3,
-        plane: PlaneKind,
+        plane: ProbePlane,
         needle: Option<&NeedleState>,
     ) -> Result<ProbePose, UltrasoundError> {
         let (origin, normal) = self.on_skin(point, "the probe point")?;
@@ -484,7 +481,7 @@ impl UltrasoundScene {
             if flip { -v } else { v }
         };
         match plane {
-            PlaneKind::Short | PlaneKind::Long => {
+            ProbePlane::Short | ProbePlane::Long => {
                 let (_, _, axis) =
                     self.vessel_frame(TissueRole::Vein, origin).ok_or_else(|| {
                         UltrasoundError::Scene(format!(
@@ -499,12 +496,12 @@ impl UltrasoundScene {
                     ));
                 }
                 let lateral = match plane {
-                    PlaneKind::Short => axial.cross(along),
+                    ProbePlane::Short => axial.cross(along),
                     _ => along,
                 };
                 ProbePose::new(origin, axial, towards_left(lateral))
             }
-            PlaneKind::Needle => {
+            ProbePlane::Needle => {
                 let n = needle.ok_or_else(|| {
                     UltrasoundError::Probe("the needle plane needs a needle (--needle)".to_owned())
                 })?;
@@ -1160,7 +1157,7 @@ fn needle_echoes(
     let seg = tip - e0;
     let len2 = seg.length_squared().max(1e-12);
     let elevation_weight = |e: f64| {
-        let d = (e.abs() - NEEDLE_RADIUS_MM).max(0.0);
+        let d = (e.abs() - clem_sim::needle::NEEDLE_RADIUS_MM).max(0.0);
         (-0.5 * (d / ELEVATION_SIGMA_MM).powi(2)).exp()
     };
     let shaft = |p: DVec3| {
@@ -1168,7 +1165,7 @@ fn needle_echoes(
         let c = e0 + s * seg;
         let d = p - c;
         let in_plane = (d.x * d.x + d.y * d.y).sqrt();
-        let r = (in_plane - NEEDLE_RADIUS_MM * 0.5).max(0.0);
+        let r = (in_plane - clem_sim::needle::NEEDLE_RADIUS_MM * 0.5).max(0.0);
         elevation_weight(c.z) * (-0.5 * (r / PULSE_SIGMA_MM.max(0.5 * mm)).powi(2)).exp()
     };
     let tip_sigma = 0.5f64.max(mm);

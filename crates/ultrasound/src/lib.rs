@@ -4,7 +4,7 @@
 //!
 //! - [`UltrasoundScene`]: a scene's tissues indexed for ray casts; [`UltrasoundScene::place_probe`]
 //!   puts the probe on the skin ([`ProbePose`]) for a short-axis, long-axis or needle plane
-//!   ([`PlaneKind`]); [`UltrasoundScene::render`] makes a [`Frame`] (grey pixels, the tissue
+//!   ([`ProbePlane`]); [`UltrasoundScene::render`] makes a [`Frame`] (grey pixels, the tissue
 //!   under each pixel, the structures crossed with their areas, the needle tip's pixel).
 //! - [`acoustics`]: impedance, attenuation and echogenicity per tissue, with sources.
 //! - [`speckle`]: Rayleigh speckle fixed to the tissue's undeformed coordinates.
@@ -28,7 +28,7 @@ pub use bmode::{
     VesselState,
 };
 pub use error::UltrasoundError;
-pub use probe::{PlaneKind, ProbePose};
+pub use probe::{ProbePlane, ProbePose};
 
 /// Timing of frames of `size × size` pixels on `scene` at its insertion site (short axis,
 /// 8 mm press): the median over `repeats` frames (after one warm-up frame), ms.
@@ -38,7 +38,7 @@ pub fn bench_frames(
     size: u32,
     repeats: usize,
 ) -> Result<f64, UltrasoundError> {
-    let pose = scene.place_probe(at_mm, PlaneKind::Short, None)?;
+    let pose = scene.place_probe(at_mm, ProbePlane::Short, None)?;
     let req = FrameRequest {
         pose,
         press_mm: 8.0,

@@ -2,42 +2,11 @@
 
 use crate::UltrasoundError;
 use clem_geom::{DVec3, RayCaster, TriMesh};
+pub use clem_sim::ProbePlane;
 
 /// How far from the skin a probe or needle point may be given, mm: the probe sits on the
 /// skin point nearest it.
 pub const MAX_OFF_SKIN_MM: f64 = 10.0;
-
-/// Which plane the probe images.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlaneKind {
-    /// Across the vein at its point nearest the probe (short axis, transverse).
-    Short,
-    /// Along the vein (long axis).
-    Long,
-    /// Holding the needle's axis (the in-plane technique).
-    Needle,
-}
-
-impl PlaneKind {
-    /// Parses `short`, `long` or `needle`.
-    pub fn parse(text: &str) -> Option<Self> {
-        match text {
-            "short" => Some(Self::Short),
-            "long" => Some(Self::Long),
-            "needle" => Some(Self::Needle),
-            _ => None,
-        }
-    }
-
-    /// The name `parse` reads.
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Short => "short",
-            Self::Long => "long",
-            Self::Needle => "needle",
-        }
-    }
-}
 
 /// The probe's pose at rest on the skin: a point on the skin and an orthonormal frame.
 ///

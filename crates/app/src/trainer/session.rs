@@ -7,7 +7,7 @@ use crate::device::{DeviceChoice, open_device};
 use crate::input::HandDriver;
 use crate::panels::PanelAction;
 use crate::replay::{REPLAY_SKIN_OPACITY, Replay, read_replay_log};
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Context, Result};
 use clem_haptics::HapticDevice;
 use clem_sim::{Log, PlaybackDevice};
 
@@ -146,11 +146,7 @@ impl Trainer {
         self.panel.plot.clear();
     }
     fn apply_model(&mut self) -> Result<()> {
-        let mechanics = self
-            .panel
-            .model
-            .to_mechanics()
-            .map_err(|e| anyhow!("{e}"))?;
+        let mechanics = self.panel.model.to_mechanics()?;
         self.next_procedure(|t| {
             t.stylus.withdraw_now();
             let device = t.fresh_virtual_device()?;

@@ -6,6 +6,12 @@
 //! `(0, 0, 0)` and the columns of `direction` are the world directions of the `i`, `j`, `k`
 //! axes; samples are stored x (`i`) fastest.
 
+/// The most a deflate stream can expand, as decompressed bytes per compressed byte: about
+/// 1032:1 (zlib's technical details: at best a 258-byte match, RFC 1951's longest, costs two
+/// bits). A gzipped NIfTI or a deflated DICOM data set that claims to
+/// inflate past this is refused before it is read.
+pub(crate) const MAX_DEFLATE_RATIO: u64 = 1032;
+
 mod dicom;
 mod nifti;
 mod nifti_write;

@@ -22,9 +22,6 @@ use std::path::Path;
 /// Format name used in error messages.
 const FORMAT: &str = "NIfTI";
 
-/// Deflate cannot compress by more than about 1032:1; a gzip file cannot hold more.
-const MAX_DEFLATE_RATIO: u64 = 1032;
-
 /// Reads a NIfTI-1 file (`.nii` or gzip-compressed `.nii.gz`, detected by content) into a
 /// volume of `f32` values (`raw · scl_slope + scl_inter` when `scl_slope` is non-zero, else the
 /// raw values), placed in patient LPS millimetres (see the module docs).
@@ -103,7 +100,7 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
     // `vox_offset` is finite, ≥ 348 and < 1e9 (checked above), so the cast is exact enough.
     let vox_offset = vox_offset as u64;
     let available = if gz {
-        file_len.saturating_mul(MAX_DEFLATE_RATIO)
+        file_len.saturating_mul(crate::volume::MAX_DEFLATE_RATIO)
     } else {
         file_len.saturating_sub(vox_offset)
     };

@@ -59,16 +59,6 @@ pub enum ScanSurface {
     Points(Vec<DVec3>),
 }
 
-impl ScanSurface {
-    /// Number of points (mesh vertices or cloud points).
-    pub fn point_count(&self) -> usize {
-        match self {
-            Self::Mesh(m) => m.vertex_count(),
-            Self::Points(p) => p.len(),
-        }
-    }
-}
-
 impl From<TriMesh> for ScanSurface {
     fn from(mesh: TriMesh) -> Self {
         Self::Mesh(mesh)
@@ -214,7 +204,8 @@ impl ScanOptions {
 ///
 /// ```
 /// use clem_geom::{DVec3, TriMesh};
-/// use clem_model::{ClemProfile, Deformer, ScanOptions, profile_from_scans};
+/// use clem_model::scan::{ScanOptions, profile_from_scans};
+/// use clem_model::{ClemProfile, Deformer};
 ///
 /// // A flat patch of skin, and the same patch pressed 3 mm at its centre by eq. 17.
 /// let rest = TriMesh::planar_grid(81, 81, 0.5)?;

@@ -292,15 +292,6 @@ impl Renderer {
         self.set_material(h, m)
     }
 
-    /// Sets a mesh's base colour (sRGB).
-    pub fn set_colour(&mut self, h: MeshHandle, colour_srgb: [f32; 3]) -> Result<(), RenderError> {
-        let m = Material {
-            colour_srgb,
-            ..self.material(h)?
-        };
-        self.set_material(h, m)
-    }
-
     /// Places a mesh in the world (default identity), e.g. the needle each frame with
     /// [`primitives::needle_transform`]. A non-finite matrix is refused.
     pub fn set_transform(

@@ -37,9 +37,6 @@ use std::path::Path;
 /// reports perhaps a dozen).
 pub(super) const MAX_DEPTH: usize = 64;
 
-/// Deflate cannot compress by more than about 1032:1.
-const MAX_DEFLATE_RATIO: u64 = 1032;
-
 const IMPLICIT_VR_LITTLE_ENDIAN: &str = "1.2.840.10008.1.2";
 const EXPLICIT_VR_BIG_ENDIAN: &str = "1.2.840.10008.1.2.2";
 
@@ -386,7 +383,7 @@ fn walk(w: &mut Walker, until_pixel_data: bool) -> io::Result<Result<(), IoError
         if let Source::File(file) = std::mem::replace(&mut w.from, Source::Empty) {
             w.from = Source::Inflated(Box::new(DeflateDecoder::new(file)));
         }
-        w.limit = rest.saturating_mul(MAX_DEFLATE_RATIO);
+        w.limit = rest.saturating_mul(crate::volume::MAX_DEFLATE_RATIO);
     } else {
         w.limit = rest;
     }

@@ -71,24 +71,25 @@
 //! ```
 //!
 //! The discrete LEM solved exactly (sparse Cholesky) for one element pressed 2 mm, beside the
-//! continuum solution of the same material (λ = sqrt(k L0 / E) = 6.5 mm): 5 mm from the press
-//! the two agree within a few per cent.
+//! continuum solution of the same material (λ = sqrt(k L0 / E) = 6.5 mm; one pressed element of
+//! a grid at spacing h acts as a contact disk of radius 0.2 h): 5 mm from the press the two
+//! agree within 1 %.
 //!
 //! ```
 //! use clem_model::{ContinuumProfile, LemMaterial, LemSolver, LemTopology, Press, Profile};
 //!
 //! let material = LemMaterial { young_mpa: 0.02, length_mm: 10.0, tension_n_per_mm: 0.085 };
-//! let grid = LemTopology::grid(61, 61, 1.0, material.length_mm)?;
+//! // 121 × 121 elements at 1 mm: the free edge is 60 mm (9 λ) away.
+//! let grid = LemTopology::grid(121, 121, 1.0, material.length_mm)?;
 //! let mut solver = LemSolver::new(grid, material, &[])?;
-//! let centre = 30 * 61 + 30;
+//! let centre = 60 * 121 + 60;
 //! let s = solver.solve(&[Press::depth(centre, 2.0)], false)?;
 //! assert!((s.dl_mm[centre] + 2.0).abs() < 1e-12);
 //! assert!(s.forces_n[0] > 0.0, "the tool pushes in");
-//! // One 1 mm² element is a disk of radius 1/√π mm.
-//! let continuum = ContinuumProfile::from_material(&material, 1.0 / std::f64::consts::PI.sqrt(), 30.0)?;
+//! let continuum = ContinuumProfile::from_material(&material, 0.2, 15.0)?;
 //! let discrete = s.dl_mm[centre + 5] / s.dl_mm[centre];
 //! let analytic = continuum.weight(5.0);
-//! assert!((discrete / analytic - 1.0).abs() < 0.1, "{discrete} vs {analytic}");
+//! assert!((discrete / analytic - 1.0).abs() < 0.01, "{discrete} vs {analytic}");
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 //!

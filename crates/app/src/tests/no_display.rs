@@ -16,12 +16,11 @@ fn without_a_display_run_trainer_says_so() {
         println!("{MARK}{e}");
         return;
     }
+    // This test's name in its binary: its module path without the crate's name.
+    let here = module_path!().split_once("::").map_or("", |(_, m)| m);
+    let name = format!("{here}::without_a_display_run_trainer_says_so");
     let out = Command::new(std::env::current_exe().unwrap())
-        .args([
-            "--exact",
-            "without_a_display_run_trainer_says_so",
-            "--nocapture",
-        ])
+        .args(["--exact", &name, "--nocapture"])
         .env(CHILD, "1")
         .env_remove("DISPLAY")
         .env_remove("WAYLAND_DISPLAY")

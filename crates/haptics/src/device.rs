@@ -1,6 +1,8 @@
 //! The [`HapticDevice`] trait every device implements, the tool state it reports, its
 //! capabilities and its errors.
 
+use std::sync::Arc;
+
 use glam::{DQuat, DVec3};
 
 /// Button bit of the first (front) stylus button, as in OpenHaptics' `HD_DEVICE_BUTTON_1`.
@@ -181,7 +183,7 @@ impl DeviceModel {
 ///
 /// The variants a servo tick can see (`Stale`, `Lost`, `Fault`, `InvalidState`) carry no
 /// heap data, so reporting them never allocates.
-#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[derive(Debug, thiserror::Error, Clone)]
 pub enum DeviceError {
     /// No device of that kind is attached or answering.
     #[error("haptic device not found: {0}")]
@@ -210,12 +212,13 @@ pub enum DeviceError {
     #[error("haptic device could not be initialised: {0}")]
     InitFailed(String),
     /// A network device could not bind or use its socket.
-    #[error("haptic device socket error on {address}: {message}")]
+    #[error("haptic device socket error on {address}: {source}")]
     Socket {
         /// The address involved.
         address: String,
-        /// What the OS said.
-        message: String,
+        /// What the OS said (shared, so that the error stays `Clone`).
+        #[source]
+        source: Arc<std::io::Error>,
     },
     /// No fresh state for longer than the device's timeout: the last state is too old to use.
     #[error("haptic device is stale: no fresh state for {age_ms:.1} ms")]
@@ -322,6 +325,10 @@ mod tests {
             DeviceError::Lost("peer gone"),
             DeviceError::Fault { code: 0x302 },
             DeviceError::InvalidState,
+            DeviceError::Socket {
+                address: "127.0.0.1:7777".into(),
+                source: Arc::new(std::io::Error::from(std::io::ErrorKind::AddrInUse)),
+            },
         ];
         for e in errors {
             let m = e.to_string();

@@ -13,6 +13,54 @@
 //!   needle axis constraint.
 //!
 //! Units everywhere: mm, N, s; stiffness N/mm; damping N·s/m (damping force `b · v_mm_s / 1000`).
+//!
+//! # Example
+//!
+//! A simulated Touch-class handle on a stepped 1 ms clock, its hand pulling the tip from 5 mm
+//! above the skin (the plane z = 0, normal +z) to 5 mm under it; the servo's per-tick logic
+//! renders the skin against the contact the frame thread publishes (here every 16 ticks, about
+//! 60 Hz). After a second of servo time the tip rests in the skin, the start-up fade-in is over,
+//! and the force pushes the tip back out along the normal: the skin's stiffness times the depth.
+//!
+//! ```
+//! use clem_haptics::{
+//!     ContactPlane, HapticDevice, LocalContact, SafetyMode, ServoConfig, ServoCore, ServoState,
+//!     SurfaceField, SurfaceFieldConfig, SurfaceParams, TargetSource, VirtualClock,
+//!     VirtualDevice, VirtualDeviceConfig,
+//! };
+//! use glam::DVec3;
+//!
+//! let mut device = VirtualDevice::new(
+//!     VirtualDeviceConfig {
+//!         clock: VirtualClock::Stepped { dt_s: 1e-3 },
+//!         initial_position_mm: DVec3::new(0.0, 0.0, 5.0),
+//!         ..VirtualDeviceConfig::default()
+//!     },
+//!     TargetSource::Fixed(DVec3::new(0.0, 0.0, -5.0)),
+//! );
+//! let (mut skin, mut publisher) = SurfaceField::new(SurfaceFieldConfig::default());
+//! let contact = LocalContact {
+//!     plane: ContactPlane::new(DVec3::ZERO, DVec3::Z),
+//!     layer: None,
+//! };
+//! let mut servo = ServoCore::new(&ServoConfig::default(), &device.capabilities());
+//! let mut state = ServoState::default();
+//! for tick in 0..1000 {
+//!     if tick % 16 == 0 {
+//!         publisher.publish(contact);
+//!     }
+//!     state = servo.tick(&mut device, &mut skin, tick as f64 * 1e-3, false);
+//! }
+//! let depth_mm = -state.tool.position_mm.z;
+//! assert!(depth_mm > 1.0, "the hand pressed the tip {depth_mm} mm into the skin");
+//! assert_eq!(state.safety.mode, SafetyMode::Normal);
+//! let pushback_n = DVec3::Z * SurfaceParams::default().stiffness_n_per_mm * depth_mm;
+//! assert!(
+//!     (state.force_n - pushback_n).length() < 0.01,
+//!     "force {} N, expected {pushback_n} N",
+//!     state.force_n
+//! );
+//! ```
 
 pub mod device;
 pub mod field;

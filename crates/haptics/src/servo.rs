@@ -116,14 +116,14 @@ pub struct ServoState {
 pub type TickRecord = ServoState;
 
 /// Errors starting or stopping the servo.
-#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+#[derive(Debug, thiserror::Error, Clone)]
 pub enum ServoError {
     /// A configuration value is out of range.
     #[error("invalid servo configuration: {0}")]
     InvalidConfig(&'static str),
     /// The OS refused to start the thread.
     #[error("servo thread could not be started: {0}")]
-    Spawn(String),
+    Spawn(#[source] Arc<std::io::Error>),
     /// The force field or device panicked; the servo commanded zero force and stopped.
     #[error("the servo thread panicked (force set to zero and the loop stopped)")]
     Panicked,
@@ -449,7 +449,7 @@ impl Servo {
                     }
                 }
             })
-            .map_err(|e| ServoError::Spawn(e.to_string()))?;
+            .map_err(|e| ServoError::Spawn(Arc::new(e)))?;
         Ok(ServoHandle {
             realtime,
             state: state_reader,
@@ -863,7 +863,7 @@ mod tests {
         while handle.is_running() {
             std::thread::sleep(Duration::from_millis(5));
         }
-        assert_eq!(handle.stop().unwrap_err(), ServoError::Panicked);
+        assert!(matches!(handle.stop(), Err(ServoError::Panicked)));
     }
 
     #[test]
@@ -878,6 +878,20 @@ mod tests {
         };
         let e = Servo::spawn(device, crate::NoForce, config).unwrap_err();
         assert!(matches!(e, ServoError::InvalidConfig(_)));
+    }
+
+    #[test]
+    fn a_spawn_error_keeps_the_os_reason_as_its_source_in_one_line() {
+        let os = std::io::Error::from(std::io::ErrorKind::OutOfMemory);
+        let reason = os.to_string();
+        let e = ServoError::Spawn(Arc::new(os));
+        let source = std::error::Error::source(&e).expect("the io error is the source");
+        assert_eq!(source.to_string(), reason);
+        assert_eq!(
+            e.to_string(),
+            format!("servo thread could not be started: {reason}")
+        );
+        assert!(!e.to_string().contains('\n'));
     }
 
     #[test]

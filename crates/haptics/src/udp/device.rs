@@ -135,7 +135,7 @@ impl UdpDevice {
     pub fn bind(address: impl ToSocketAddrs, config: UdpConfig) -> Result<Self, DeviceError> {
         let socket_error = |address: String, e: std::io::Error| DeviceError::Socket {
             address,
-            message: e.to_string(),
+            source: Arc::new(e),
         };
         let socket = UdpSocket::bind(address).map_err(|e| socket_error("bind".into(), e))?;
         let local = socket
@@ -537,5 +537,9 @@ mod tests {
     fn bind_errors_are_typed() {
         let e = UdpDevice::bind("256.0.0.1:0", UdpConfig::default()).unwrap_err();
         assert!(matches!(e, DeviceError::Socket { .. }), "{e}");
+        // The OS's reason is kept as the source, and named in the one-line message.
+        let source = std::error::Error::source(&e).expect("the io error is the source");
+        assert!(e.to_string().ends_with(&source.to_string()), "{e}");
+        assert!(!e.to_string().contains('\n'), "{e}");
     }
 }

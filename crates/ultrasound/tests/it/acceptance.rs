@@ -271,12 +271,12 @@ fn an_in_plane_needle_tip_is_bright() {
     assert_eq!(frame.vein_wall, VeinWall::Punctured);
 }
 
-#[test]
-fn the_needle_tents_the_vein_wall_before_it_gives_way() {
+/// How far short of the vein target the needle's tip is when it tents the vein's wall by
+/// 2 mm, mm.
+fn tenting_by_2_mm_short_mm() -> f64 {
     let b = builtin();
     let (site, target) = (at(landmark::INSERTION_SITE), at(landmark::VEIN_TARGET));
-    // Where the vein's wall is along the needle: the deepest untouched depth.
-    let dir = (target - site).normalize();
+    // Where the vein's wall is along the needle: the first depth that touches it.
     let wall = (0..2000)
         .map(|k| k as f64 * 0.05)
         .find(|&s| {
@@ -284,9 +284,12 @@ fn the_needle_tents_the_vein_wall_before_it_gives_way() {
             b.us.vein_wall(&n) != VeinWall::Untouched
         })
         .unwrap();
-    let _ = dir;
-    let short = site.distance(target) - (wall + 2.0);
-    let (tented, plain) = needle_frame(short);
+    site.distance(target) - (wall + 2.0)
+}
+
+#[test]
+fn the_needle_tents_the_vein_wall_before_it_gives_way() {
+    let (tented, plain) = needle_frame(tenting_by_2_mm_short_mm());
     match tented.vein_wall {
         VeinWall::Tenting(d) => assert!((d - 2.0).abs() < 0.1, "{d}"),
         w => panic!("{w:?}"),
@@ -394,4 +397,72 @@ fn speckle_follows_the_tissue_under_a_press() {
         best_shift >= 1 && best_shift < shift,
         "{best_shift} of {shift}"
     );
+}
+
+/// A fingerprint of everything a frame shows (FNV-1a over its bytes): the pixels, the labels,
+/// the structures, the needle tip, the vein wall, the probe's force and the vessels.
+fn fingerprint(f: &Frame) -> u64 {
+    let mut bytes = f.pixels.clone();
+    bytes.extend(f.labels.iter().flat_map(|l| l.to_le_bytes()));
+    let mut numbers = vec![f.mm_per_px, f.probe_force_n];
+    for s in &f.structures {
+        bytes.extend(s.name.bytes());
+        numbers.extend([s.centre_px[0], s.centre_px[1], s.area_mm2]);
+    }
+    for v in &f.vessels {
+        bytes.extend(v.name.bytes());
+        numbers.extend([v.external_mmhg, v.lumen_mmhg, v.area_ratio]);
+    }
+    numbers.extend(f.needle_tip_px.into_iter().flatten());
+    numbers.extend(f.needle_tip_elevation_mm);
+    bytes.extend(format!("{:?}", f.vein_wall).bytes());
+    bytes.extend(numbers.iter().flat_map(|x| x.to_bits().to_le_bytes()));
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
+    })
+}
+
+/// The fingerprints of the phantom's views, taken before issue 22 split `bmode.rs` by
+/// concern (the split must not move a pixel). A change meant to alter the image updates
+/// them, saying why in its commit; any other change must leave them.
+const PINNED: [(&str, u64); 5] = [
+    (
+        "short axis, pressed 8 mm, at systole",
+        0xa8db_cfc5_bdac_e23b,
+    ),
+    ("long axis, 50 mm wide, 60 mm deep", 0xb863_1690_8923_9122),
+    ("the clavicle's shadow", 0x47e0_4c22_e8e6_c38b),
+    ("needle in plane, tip at the target", 0x76c4_2dfc_b4aa_d0bb),
+    (
+        "needle tenting the vein's wall by 2 mm",
+        0xdd19_8823_05d1_6f5f,
+    ),
+];
+
+#[test]
+fn the_phantoms_views_keep_their_pinned_fingerprints() {
+    let b = builtin();
+    let site = at(landmark::INSERTION_SITE);
+    let short = b.us.place_probe(site, ProbePlane::Short, None).unwrap();
+    let long = b.us.place_probe(site, ProbePlane::Long, None).unwrap();
+    let clavicle =
+        b.us.place_probe(at(landmark::CLAVICLE_POINT), ProbePlane::Short, None)
+            .unwrap();
+    let frames = [
+        b.us.render(&FrameRequest {
+            time_s: 0.25,
+            ..request(short, 8.0)
+        })
+        .unwrap(),
+        b.us.render(&wide_deep(long, 0.0)).unwrap(),
+        b.us.render(&request(clavicle, 0.0)).unwrap(),
+        needle_frame(0.0).0,
+        needle_frame(tenting_by_2_mm_short_mm()).0,
+    ];
+    let got: Vec<(&str, u64)> = PINNED
+        .iter()
+        .zip(&frames)
+        .map(|(&(name, _), f)| (name, fingerprint(f)))
+        .collect();
+    assert_eq!(got, PINNED, "the frames changed: {got:#x?}");
 }

@@ -27,8 +27,18 @@
 //! `α = A / A_ref` (Shapiro, "Steady flow in collapsible tubes", J. Biomech. Eng. 99, 1977),
 //! `K_p = E h³ / (12 (1 − ν²) R³)` the wall's bending stiffness. The mesh is the vessel at its
 //! resting lumen pressure; the drawn area is `A_mesh · α(p_tm) / α(p_lumen)`.
+//!
+//! **Collapse.** A vessel's cross-section under the probe flattens along the beam and widens
+//! across it, keeping its perimeter (semi-axes γR, βR with β + γ ≈ 2; the widening is capped
+//! at half, the tissue beside it resisting); a distended one grows by √α both ways. The map
+//! is affine, so a frame casts the vessel's rest mesh along each scan line mapped back
+//! through it.
 
 use crate::UltrasoundError;
+use crate::bmode::{FrameRequest, UltrasoundScene, VesselState};
+use crate::probe::{VESSEL_FRAME_RADIUS_MM, tube_frame};
+use clem_geom::DVec3;
+use clem_scene::TissueRole;
 
 /// A millimetre of mercury in N/mm² (MPa): 133.322 Pa.
 pub const MMHG_MPA: f64 = 133.322e-6;
@@ -134,6 +144,133 @@ impl ProbeMaterial {
     /// The pressure at depth `z_mm` under a press of `press_mm`, mmHg.
     pub fn pressure_mmhg(&self, press_mm: f64, z_mm: f64) -> f64 {
         self.force_n(press_mm) / self.face_area_mm2() * self.spread(z_mm) / MMHG_MPA
+    }
+
+    /// The pressure under a press of `press_mm` at `local`, a point in the probe's frame
+    /// (`x` lateral, `y` the depth below the rest face, `z` elevation; mm), mmHg: that of
+    /// [`Self::pressure_mmhg`] within the face's 2:1 spread to that depth, none outside it
+    /// or above the face.
+    pub fn pressure_at_mmhg(&self, press_mm: f64, local: DVec3) -> f64 {
+        let z = local.y;
+        let footprint = local.x.abs() <= 0.5 * (self.face_width_mm + z)
+            && local.z.abs() <= 0.5 * (self.face_elevation_mm + z);
+        if footprint && z > 0.0 {
+            self.pressure_mmhg(press_mm, z)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// A vessel's lumen pressure at rest and at time `time_s`, and its wall's bending stiffness
+/// K_p, all mmHg: the vein at [`VENOUS_PRESSURE_MMHG`], the artery pulsing about
+/// [`ARTERIAL_MEAN_MMHG`] at [`HEART_RATE_HZ`]; `None` for a tissue that is no vessel.
+fn lumen_mmhg(role: TissueRole, time_s: f64) -> Option<(f64, f64, f64)> {
+    match role {
+        TissueRole::Vein => Some((VENOUS_PRESSURE_MMHG, VENOUS_PRESSURE_MMHG, VEIN_KP_MMHG)),
+        TissueRole::Artery => Some((
+            ARTERIAL_MEAN_MMHG,
+            ARTERIAL_MEAN_MMHG
+                + ARTERIAL_PULSE_MMHG * (2.0 * std::f64::consts::PI * HEART_RATE_HZ * time_s).sin(),
+            ARTERY_KP_MMHG,
+        )),
+        _ => None,
+    }
+}
+
+/// An affine map of a collapsed vessel's cross-section back to its rest shape (see the
+/// module docs).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Collapse {
+    /// The vessel's index among the scene's tissues.
+    pub(crate) tissue: usize,
+    /// A point on the vessel's axis under the probe, mm.
+    centre: DVec3,
+    /// The vessel's unit axis there.
+    axis: DVec3,
+    /// The unit direction across the vessel and the beam.
+    across_beam: DVec3,
+    /// The unit direction across the vessel, in the beam's plane.
+    along_beam: DVec3,
+    /// Scale of the cross-section along the beam (deformed over rest).
+    beta: f64,
+    /// Scale of the cross-section across the beam (deformed over rest).
+    gamma: f64,
+}
+
+impl Collapse {
+    /// The collapse of vessel `tissue` (axis `axis` through `centre`) to `ratio` of its rest
+    /// cross-section under a beam along `beam`; `None` when the vessel runs along the beam.
+    fn new(tissue: usize, centre: DVec3, axis: DVec3, beam: DVec3, ratio: f64) -> Option<Self> {
+        let along = beam - beam.dot(axis) * axis;
+        let along_beam = along.try_normalize()?;
+        // A flattening tube keeps its perimeter (semi-axes γR, βR with β + γ ≈ 2), widening
+        // at most by half (chosen: the tissue beside it resists).
+        let (beta, gamma) = if ratio < 1.0 {
+            let gamma = (1.0 + (1.0 - ratio).sqrt()).min(1.5);
+            ((ratio / gamma).max(0.01), gamma)
+        } else {
+            (ratio.sqrt(), ratio.sqrt())
+        };
+        Some(Self {
+            tissue,
+            centre,
+            axis,
+            across_beam: axis.cross(along_beam),
+            along_beam,
+            beta,
+            gamma,
+        })
+    }
+
+    /// The rest point of a deformed point, mm.
+    pub(crate) fn rest_point(&self, p: DVec3) -> DVec3 {
+        self.centre + self.linear(p - self.centre)
+    }
+
+    /// The linear part of the deformed-to-rest map.
+    pub(crate) fn linear(&self, d: DVec3) -> DVec3 {
+        self.axis * d.dot(self.axis)
+            + self.along_beam * (d.dot(self.along_beam) / self.beta)
+            + self.across_beam * (d.dot(self.across_beam) / self.gamma)
+    }
+}
+
+impl UltrasoundScene {
+    /// The vessels' collapse (and the artery's pulse) for a request pressing a probe of
+    /// `material`: for each vessel, its cross-section under the probe, the pressure passed
+    /// down to it and its area by the tube law.
+    pub(crate) fn collapses(
+        &self,
+        req: &FrameRequest,
+        material: &ProbeMaterial,
+    ) -> (Vec<Collapse>, Vec<VesselState>) {
+        let mut collapses = Vec::new();
+        let mut states = Vec::new();
+        let pose = &req.pose;
+        for (i, t) in self.tissues.iter().enumerate() {
+            let Some((rest_lumen, lumen, kp)) = lumen_mmhg(t.role, req.time_s) else {
+                continue;
+            };
+            // The vessel's cross-section under the probe (nearest the plane's axis).
+            let probe_point = pose.point(0.0, 20.0, 0.0);
+            let Some((centre, axis)) =
+                tube_frame(&t.mesh, &t.caster, probe_point, VESSEL_FRAME_RADIUS_MM)
+            else {
+                continue;
+            };
+            let external = material.pressure_at_mmhg(req.press_mm, pose.local(centre));
+            let ratio = area_ratio(lumen, rest_lumen, external, kp);
+            states.push(VesselState {
+                name: t.name.clone(),
+                role: t.role,
+                external_mmhg: external,
+                lumen_mmhg: lumen,
+                area_ratio: ratio,
+            });
+            collapses.extend(Collapse::new(i, centre, axis, pose.axial, ratio));
+        }
+        (collapses, states)
     }
 }
 
@@ -316,5 +453,38 @@ mod tests {
         // 2:1 spread: at the face 1, at z = B it is B L/(2B (L + B)).
         assert!((m.spread(0.0) - 1.0).abs() < 1e-12);
         assert!((m.spread(10.0) - 400.0 / (20.0 * 50.0)).abs() < 1e-12);
+        // Under the face the spread pressure; beside its 2:1 footprint or above it none.
+        let under = DVec3::new(20.0, 10.0, -4.0);
+        assert_eq!(m.pressure_at_mmhg(8.0, under), m.pressure_mmhg(8.0, 10.0));
+        assert!(m.pressure_at_mmhg(8.0, under) > 0.0);
+        assert_eq!(m.pressure_at_mmhg(8.0, DVec3::new(26.0, 10.0, 0.0)), 0.0);
+        assert_eq!(m.pressure_at_mmhg(8.0, DVec3::new(0.0, 10.0, 11.0)), 0.0);
+        assert_eq!(m.pressure_at_mmhg(8.0, DVec3::new(0.0, -1.0, 0.0)), 0.0);
+    }
+
+    #[test]
+    fn a_collapse_keeps_the_tube_laws_area_and_the_axis() {
+        // A vessel along x under a beam along +y: the rest-to-deformed map scales its
+        // cross-section by β along the beam and γ across it, β γ the area ratio.
+        for ratio in [0.02, 0.3, 0.8, 1.0, 1.3] {
+            let c = Collapse::new(3, DVec3::new(1.0, 2.0, 3.0), DVec3::X, DVec3::Y, ratio).unwrap();
+            let (x, y, z) = (c.linear(DVec3::X), c.linear(DVec3::Y), c.linear(DVec3::Z));
+            assert_eq!(x, DVec3::X);
+            let det = x.dot(y.cross(z));
+            assert!((1.0 / det - ratio).abs() < 1e-12, "{ratio}: {}", 1.0 / det);
+            // Collapsing, it flattens along the beam and widens across it; distended, it
+            // grows alike both ways.
+            if ratio < 1.0 {
+                assert!(y.y > 1.0 && z.z <= 1.0, "{ratio}: {y} {z}");
+            } else {
+                assert!((y.y - z.z).abs() < 1e-15, "{ratio}: {y} {z}");
+            }
+            assert_eq!(
+                c.rest_point(DVec3::new(1.0, 2.0, 3.0)),
+                DVec3::new(1.0, 2.0, 3.0)
+            );
+        }
+        // A vessel along the beam has no cross-section in it.
+        assert!(Collapse::new(0, DVec3::ZERO, DVec3::Y, DVec3::Y, 0.5).is_none());
     }
 }

@@ -1,12 +1,21 @@
-//! Where the probe sits and which plane it images.
+//! Where the probe sits and which plane it images: the skin point under it, its pose
+//! ([`ProbePose`]), and the plane across or along the vein or through the needle
+//! ([`UltrasoundScene::place_probe`]).
 
 use crate::UltrasoundError;
+use crate::bmode::{NeedleState, UltrasoundScene};
 use clem_geom::{DVec3, RayCaster, TriMesh};
+use clem_scene::TissueRole;
 pub use clem_sim::ProbePlane;
 
 /// How far from the skin a probe or needle point may be given, mm: the probe sits on the
 /// skin point nearest it.
 pub const MAX_OFF_SKIN_MM: f64 = 10.0;
+
+/// The neighbourhood a vessel's local axis is fitted over ([`tube_frame`]), mm (chosen:
+/// about the diameter of the subclavian vessels, so that the fit sees a short, straight
+/// stretch of the tube).
+pub const VESSEL_FRAME_RADIUS_MM: f64 = 12.0;
 
 /// The probe's pose at rest on the skin: a point on the skin and an orthonormal frame.
 ///
@@ -145,4 +154,109 @@ pub fn tube_frame(
     }
     let centre = ring.iter().copied().sum::<DVec3>() / ring.len() as f64;
     Some((centre, axis))
+}
+
+/// `v`, or `-v`, whichever points to the image's left by the screen conventions: in a plane
+/// closer to transverse, image left is the patient's right (lateral towards +x, patient
+/// left, in LPS); closer to sagittal, image left is cephalad (lateral towards -z, inferior).
+fn towards_left(v: DVec3) -> DVec3 {
+    let flip = if v.x.abs() >= v.z.abs() {
+        v.x < 0.0
+    } else {
+        v.z > 0.0
+    };
+    if flip { -v } else { v }
+}
+
+impl UltrasoundScene {
+    /// The skin point nearest `point` (within [`MAX_OFF_SKIN_MM`]) and its outward normal;
+    /// `what` names the input in the error.
+    pub fn on_skin(&self, point: DVec3, what: &str) -> Result<(DVec3, DVec3), UltrasoundError> {
+        let skin = &self.tissues[self.skin];
+        skin_point(&skin.caster, &skin.mesh, &self.skin_normals, point, what)
+    }
+
+    /// The first vessel of `role` and its local frame near `point`: its tissue index, a
+    /// point on its axis (mm) and the axis.
+    fn vessel_frame(&self, role: TissueRole, point: DVec3) -> Option<(usize, DVec3, DVec3)> {
+        self.tissues
+            .iter()
+            .enumerate()
+            .filter(|(_, t)| t.role == role)
+            .filter_map(|(i, t)| {
+                tube_frame(&t.mesh, &t.caster, point, VESSEL_FRAME_RADIUS_MM)
+                    .map(|(c, a)| (i, c, a))
+            })
+            .min_by(|a, b| a.1.distance(point).total_cmp(&b.1.distance(point)))
+    }
+
+    /// The probe on the skin at the point nearest `point`, along the skin's normal, imaging
+    /// `plane`: `short` across the vein, `long` along it (image left is the patient's right
+    /// in a plane nearer transverse, cephalad in one nearer sagittal), `needle` the plane
+    /// holding the needle's axis (the needle advances left to right; the probe slides across
+    /// onto that plane).
+    pub fn place_probe(
+        &self,
+        point: DVec3,
+        plane: ProbePlane,
+        needle: Option<&NeedleState>,
+    ) -> Result<ProbePose, UltrasoundError> {
+        let (origin, normal) = self.on_skin(point, "the probe point")?;
+        let axial = -normal;
+        match plane {
+            ProbePlane::Short | ProbePlane::Long => self.vein_plane(origin, axial, plane),
+            ProbePlane::Needle => {
+                let n = needle.ok_or_else(|| {
+                    UltrasoundError::Probe("the needle plane needs a needle (--needle)".to_owned())
+                })?;
+                needle_plane(origin, axial, n)
+            }
+        }
+    }
+
+    /// The probe at `origin` with the beam along `axial` imaging the vein nearest across
+    /// (`Short`) or along (`Long`).
+    fn vein_plane(
+        &self,
+        origin: DVec3,
+        axial: DVec3,
+        plane: ProbePlane,
+    ) -> Result<ProbePose, UltrasoundError> {
+        let (_, _, axis) = self.vessel_frame(TissueRole::Vein, origin).ok_or_else(|| {
+            UltrasoundError::Scene(format!(
+                "the {} plane follows the vein, but the scene has no vein tissue",
+                plane.name()
+            ))
+        })?;
+        let along = axis - axis.dot(axial) * axial;
+        if along.length() < 0.2 {
+            return Err(UltrasoundError::Probe(
+                "the vein runs along the beam here: no short or long axis plane".to_owned(),
+            ));
+        }
+        let lateral = match plane {
+            ProbePlane::Short => axial.cross(along),
+            _ => along,
+        };
+        ProbePose::new(origin, axial, towards_left(lateral))
+    }
+}
+
+/// The probe at `origin` with the beam along `axial` imaging the plane that holds the needle
+/// `n`'s axis (the needle advancing left to right), slid across onto its entry.
+fn needle_plane(
+    origin: DVec3,
+    axial: DVec3,
+    n: &NeedleState,
+) -> Result<ProbePose, UltrasoundError> {
+    let lateral = n.direction - n.direction.dot(axial) * axial;
+    if lateral.length() < 0.05 {
+        return Err(UltrasoundError::Probe(
+            "the needle is along the probe's beam: no plane holds both".to_owned(),
+        ));
+    }
+    let pose = ProbePose::new(origin, axial, lateral)?;
+    // Slide the probe across its plane onto the needle's entry.
+    let off = (origin - n.entry_mm).dot(pose.elevation);
+    ProbePose::new(origin - off * pose.elevation, axial, lateral)
 }

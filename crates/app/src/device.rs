@@ -9,9 +9,10 @@
 //! superior +z, device z → anterior −y). Forces go back through the inverse rotation.
 
 use anyhow::{Context, Result, bail};
+use clem_haptics::udp::{UdpConfig, UdpDevice};
 use clem_haptics::{
     Capabilities, DeviceError, DeviceModel, HapticDevice, OpenHapticsDevice, TargetSetter,
-    ToolState, UdpConfig, UdpDevice, VirtualDevice, VirtualDeviceConfig,
+    ToolState, VirtualDevice, VirtualDeviceConfig,
 };
 use glam::{DMat3, DQuat, DVec3};
 use std::fmt;

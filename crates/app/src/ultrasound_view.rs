@@ -22,7 +22,7 @@
 use anyhow::{Context, Result};
 use clem_scene::Scene;
 use clem_sim::{ProbePlacement, ProbePlane, Snapshot};
-use clem_ultrasound::imaging::ELEVATION_SIGMA_MM;
+use clem_ultrasound::ELEVATION_SIGMA_MM;
 use clem_ultrasound::{FrameRequest, Imaging, NeedleState, ProbePose, UltrasoundScene};
 use crossbeam_channel::{Receiver, Sender};
 use eframe::egui;

@@ -303,11 +303,11 @@ fn run_driven_cli(
     let (config, materials) = session_config(args)?;
     let (result, counters) = match device {
         clem_app::DeviceChoice::Udp(addr) => {
-            let udp =
-                clem_haptics::UdpDevice::bind(addr.as_str(), clem_haptics::UdpConfig::default())
-                    .with_context(|| {
-                        format!("cannot listen for the UDP haptic bridge on {addr}")
-                    })?;
+            let udp = clem_haptics::udp::UdpDevice::bind(
+                addr.as_str(),
+                clem_haptics::udp::UdpConfig::default(),
+            )
+            .with_context(|| format!("cannot listen for the UDP haptic bridge on {addr}"))?;
             eprintln!(
                 "listening for a driver on udp:{} for {duration_s} s",
                 udp.local_addr()

@@ -1,6 +1,3 @@
-//! The [`HapticDevice`] trait every device implements, the tool state it reports, its
-//! capabilities and its errors.
-
 use std::sync::Arc;
 
 use glam::{DQuat, DVec3};
@@ -279,6 +276,9 @@ pub enum DeviceErrorKind {
 /// The servo thread owns the device and calls [`read_state`](Self::read_state) then
 /// [`command_force`](Self::command_force) once per tick (1 kHz). Implementations must not
 /// allocate, block or sleep in those two calls; socket IO must be non-blocking.
+///
+/// The [`HapticDevice`] trait every device implements, the tool state it reports, its
+/// capabilities and its errors.
 pub trait HapticDevice: Send {
     /// The device's current tool state. `Err(DeviceError::Stale { .. })` when the newest state is
     /// older than the device's timeout; the servo then ramps the force to zero.

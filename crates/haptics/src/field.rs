@@ -1,7 +1,3 @@
-//! The [`ForceField`] trait the servo calls every tick, and [`SurfaceField`], a ready-made field
-//! that renders the skin (and a stiff layer under it) against a contact published by the frame
-//! thread.
-
 use glam::DVec3;
 
 use crate::device::ToolState;
@@ -16,6 +12,10 @@ use crate::slot::{SlotReader, SlotWriter, slot};
 /// Runs on the servo thread: implementations must not allocate, lock a mutex shared with
 /// rendering, or do IO. Their inputs from other threads come through lock-free slots
 /// ([`crate::slot()`]) they own.
+///
+/// The [`ForceField`] trait the servo calls every tick, and [`SurfaceField`], a ready-made field
+/// that renders the skin (and a stiff layer under it) against a contact published by the frame
+/// thread.
 pub trait ForceField: Send {
     /// The force on the tool, N, device frame, for the tool state `tool` (its velocity is
     /// always `Some`: measured by the device or estimated by the servo). `dt_s` is the time

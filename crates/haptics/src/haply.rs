@@ -1,13 +1,3 @@
-//! The Haply Inverse3 through the Haply Inverse Service (`haply` crate, feature `haply`).
-//!
-//! The `haply` client is asynchronous (tokio, WebSocket) and allocates per command, so it never
-//! runs on the servo thread: [`HaplyInverse3::connect`] starts a bridge thread with its own
-//! single-threaded tokio runtime that streams the device state and sends forces at about
-//! 1 kHz. The servo side ([`HapticDevice`] impl) only reads and writes lock-free slots.
-//!
-//! Units: the service speaks metres and newtons; this module converts positions and velocities
-//! to mm and mm/s. The `haply` types (nalgebra 0.27, f32) never leave this module.
-
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
@@ -55,7 +45,17 @@ struct Sample {
     received: Option<Instant>,
 }
 
-/// A Haply Inverse3 (see the [module docs](self)).
+/// A Haply Inverse3.
+///
+/// The Haply Inverse3 through the Haply Inverse Service (`haply` crate, feature `haply`).
+///
+/// The `haply` client is asynchronous (tokio, WebSocket) and allocates per command, so it never
+/// runs on the servo thread: [`HaplyInverse3::connect`] starts a bridge thread with its own
+/// single-threaded tokio runtime that streams the device state and sends forces at about
+/// 1 kHz. The servo side ([`HapticDevice`] impl) only reads and writes lock-free slots.
+///
+/// Units: the service speaks metres and newtons; this module converts positions and velocities
+/// to mm and mm/s. The `haply` types (nalgebra 0.27, f32) never leave this module.
 pub struct HaplyInverse3 {
     state: SlotReader<Sample>,
     force: SlotWriter<DVec3>,

@@ -1,27 +1,3 @@
-//! The Geomagic Touch / PHANToM through the OpenHaptics HD API, loaded at run time with
-//! `libloading` (`libHD.so`), so the crate builds and tests without the SDK.
-//!
-//! How it runs: [`OpenHapticsDevice::open`] initialises the default device
-//! (`hdInitDevice(HD_DEFAULT_DEVICE)`), enables force output (`hdEnable(HD_FORCE_OUTPUT)`),
-//! schedules one asynchronous callback at the highest priority and starts the HD scheduler
-//! (`hdStartScheduler`). The callback runs in the scheduler's own 1 kHz thread: it opens a frame
-//! (`hdBeginFrame`), reads `HD_CURRENT_POSITION`, `HD_CURRENT_VELOCITY`, `HD_CURRENT_TRANSFORM`
-//! and `HD_CURRENT_BUTTONS`, writes the force last commanded (`hdSetDoublev(HD_CURRENT_FORCE)`),
-//! closes the frame (`hdEndFrame`) and checks `hdGetError`. It exchanges data with the clem
-//! servo thread only through atomics (a sequence lock for the state), never a mutex.
-//!
-//! HD units: positions in mm, velocity mm/s, force N, stiffness N/mm — clem's own.
-//!
-//! The constants and signatures below are those of OpenHaptics 3.x's `hdDefines.h`,
-//! `hdDevice.h` and `hdScheduler.h` (© SensAble Technologies 2004), as found in the public
-//! copy `hhmai/PhantomAPI`, `include/HD/hdDefines.h` (values), and in copies of `HDDevice.h`
-//! and `hdScheduler.h` (signatures: `HHD hdInitDevice(HDstring)`, `HDErrorInfo hdGetError()`,
-//! `HDSchedulerHandle hdScheduleAsynchronous(HDSchedulerCallback, void*, HDushort)`,
-//! `typedef unsigned long HDSchedulerHandle`, `typedef unsigned int HDCallbackCode`).
-//!
-//! Every `unsafe` block in this module calls into libHD or dereferences the callback's user
-//! pointer; each carries its SAFETY argument.
-
 use std::ffi::{CStr, c_char, c_int, c_uint, c_ulong, c_ushort, c_void};
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -279,7 +255,31 @@ unsafe extern "C" fn servo_frame(user: *mut c_void) -> c_uint {
     HD_CALLBACK_CONTINUE
 }
 
-/// A Geomagic Touch / PHANToM through OpenHaptics (see the [module docs](self)).
+/// A Geomagic Touch / PHANToM through OpenHaptics.
+///
+/// The Geomagic Touch / PHANToM through the OpenHaptics HD API, loaded at run time with
+/// `libloading` (`libHD.so`), so the crate builds and tests without the SDK.
+///
+/// How it runs: [`OpenHapticsDevice::open`] initialises the default device
+/// (`hdInitDevice(HD_DEFAULT_DEVICE)`), enables force output (`hdEnable(HD_FORCE_OUTPUT)`),
+/// schedules one asynchronous callback at the highest priority and starts the HD scheduler
+/// (`hdStartScheduler`). The callback runs in the scheduler's own 1 kHz thread: it opens a frame
+/// (`hdBeginFrame`), reads `HD_CURRENT_POSITION`, `HD_CURRENT_VELOCITY`, `HD_CURRENT_TRANSFORM`
+/// and `HD_CURRENT_BUTTONS`, writes the force last commanded (`hdSetDoublev(HD_CURRENT_FORCE)`),
+/// closes the frame (`hdEndFrame`) and checks `hdGetError`. It exchanges data with the clem
+/// servo thread only through atomics (a sequence lock for the state), never a mutex.
+///
+/// HD units: positions in mm, velocity mm/s, force N, stiffness N/mm — clem's own.
+///
+/// The constants and signatures below are those of OpenHaptics 3.x's `hdDefines.h`,
+/// `hdDevice.h` and `hdScheduler.h` (© SensAble Technologies 2004), as found in the public
+/// copy `hhmai/PhantomAPI`, `include/HD/hdDefines.h` (values), and in copies of `HDDevice.h`
+/// and `hdScheduler.h` (signatures: `HHD hdInitDevice(HDstring)`, `HDErrorInfo hdGetError()`,
+/// `HDSchedulerHandle hdScheduleAsynchronous(HDSchedulerCallback, void*, HDushort)`,
+/// `typedef unsigned long HDSchedulerHandle`, `typedef unsigned int HDCallbackCode`).
+///
+/// Every `unsafe` block in this module calls into libHD or dereferences the callback's user
+/// pointer; each carries its SAFETY argument.
 pub struct OpenHapticsDevice {
     // Field order matters for drop: `shared` must be freed after the scheduler stops (done in
     // Drop::drop) and `_lib` last of all (the fn pointers in `shared` point into it).
@@ -318,7 +318,7 @@ fn load_library(names: &[&str]) -> Result<Library, DeviceError> {
 
 impl OpenHapticsDevice {
     /// Opens the default device: libHD from `CLEM_LIBHD` if set, else the
-    /// [default names](default_library_names). Errors name libHD and every name tried when it
+    /// [default names](crate::default_library_names). Errors name libHD and every name tried when it
     /// is absent.
     pub fn open() -> Result<Self, DeviceError> {
         let env = std::env::var(LIBHD_ENV).ok().filter(|s| !s.is_empty());

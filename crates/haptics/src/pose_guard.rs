@@ -1,17 +1,3 @@
-//! The servo's check of every pose a device reports, before the pose touches any state: a pose
-//! that is not finite, lies outside the device's workspace (with a margin), or implies a speed
-//! above a hand's over any window up to [`SafetyConfig::speed_window_s`] is refused. A refused
-//! pose is never seen by the velocity estimate, the force field or the speed history: later
-//! poses are judged against the good poses before it, so every step of a split jump is
-//! refused, and once those are older than the window (20 ms) any pose inside the workspace is
-//! accepted again (a device that really was moved, or re-zeroed, is not locked out).
-//!
-//! Why a window and not a per-tick jump: a 100 mm jump sent as five 20 mm steps 1 ms apart
-//! passes a 20 mm per-tick threshold on every tick, but is 20 m/s over any window. Checking
-//! the new pose against every accepted pose of the last 20 ms catches a jump however it is
-//! split (over windows longer than 20 ms a fast but real movement and a slow drift are not
-//! told apart; the workspace check bounds where a slow drift can go).
-
 use glam::DVec3;
 
 use crate::device::Capabilities;
@@ -33,7 +19,21 @@ pub enum PoseFault {
     TooFast,
 }
 
-/// The check (see the [module docs](self)). Allocation-free after construction.
+/// The check. Allocation-free after construction.
+///
+/// The servo's check of every pose a device reports, before the pose touches any state: a pose
+/// that is not finite, lies outside the device's workspace (with a margin), or implies a speed
+/// above a hand's over any window up to [`SafetyConfig::speed_window_s`] is refused. A refused
+/// pose is never seen by the velocity estimate, the force field or the speed history: later
+/// poses are judged against the good poses before it, so every step of a split jump is
+/// refused, and once those are older than the window (20 ms) any pose inside the workspace is
+/// accepted again (a device that really was moved, or re-zeroed, is not locked out).
+///
+/// Why a window and not a per-tick jump: a 100 mm jump sent as five 20 mm steps 1 ms apart
+/// passes a 20 mm per-tick threshold on every tick, but is 20 m/s over any window. Checking
+/// the new pose against every accepted pose of the last 20 ms catches a jump however it is
+/// split (over windows longer than 20 ms a fast but real movement and a slow drift are not
+/// told apart; the workspace check bounds where a slow drift can go).
 #[derive(Clone, Debug)]
 pub struct PoseGuard {
     min_mm: DVec3,

@@ -1,21 +1,3 @@
-//! Force-rendering building blocks for the 1 kHz servo, allocation-free, f64:
-//!
-//! - [`ContactPlane`] and [`GodObject`]: a proxy (god-object) spring-damper against a locally
-//!   planar surface. The frame thread publishes the local tangent plane of the skin under the
-//!   tool at display rate and the servo renders against it at 1 kHz: the *intermediate
-//!   representation* of Mark et al. 1996 (W. R. Mark, S. C. Randolph, M. Finch,
-//!   J. M. Van Verth, R. M. Taylor II, "Adding force feedback to graphics systems: issues and
-//!   solutions", SIGGRAPH 96, pp. 447–452). The proxy is the god-object of Zilles & Salisbury
-//!   1995 ("A constraint-based god-object method for haptic display", IROS 95): it stays on the
-//!   surface while the tip goes under it.
-//! - [`LayeredSurface`]: the skin plus a stiffer layer at a depth under it (the clavicle felt on
-//!   palpation), so that the force–depth curve has a knee.
-//! - [`NeedleAxisConstraint`]: an inserted needle's tip held on its insertion axis by a lateral
-//!   spring-damper, with an axial force supplied by the caller.
-//!
-//! Units: positions in mm, velocities in mm/s, forces in N, stiffness in N/mm, damping in
-//! N·s/m (the damping force is `b · v_mm_s / 1000` N).
-
 use glam::DVec3;
 
 /// The local tangent plane of a surface: a point on it and its unit normal pointing *out* of
@@ -93,6 +75,24 @@ pub struct SurfaceForce {
 /// tangential spring force exceeds friction × normal force). Force
 /// `F = k (proxy − tip) − b v_n n`, only while the tip is under the surface, with its normal
 /// component never pulling the tool into the surface.
+///
+/// Force-rendering building blocks for the 1 kHz servo, allocation-free, f64:
+///
+/// - [`ContactPlane`] and [`GodObject`]: a proxy (god-object) spring-damper against a locally
+///   planar surface. The frame thread publishes the local tangent plane of the skin under the
+///   tool at display rate and the servo renders against it at 1 kHz: the *intermediate
+///   representation* of Mark et al. 1996 (W. R. Mark, S. C. Randolph, M. Finch,
+///   J. M. Van Verth, R. M. Taylor II, "Adding force feedback to graphics systems: issues and
+///   solutions", SIGGRAPH 96, pp. 447–452). The proxy is the god-object of Zilles & Salisbury
+///   1995 ("A constraint-based god-object method for haptic display", IROS 95): it stays on the
+///   surface while the tip goes under it.
+/// - [`LayeredSurface`]: the skin plus a stiffer layer at a depth under it (the clavicle felt on
+///   palpation), so that the force–depth curve has a knee.
+/// - [`NeedleAxisConstraint`]: an inserted needle's tip held on its insertion axis by a lateral
+///   spring-damper, with an axial force supplied by the caller.
+///
+/// Units: positions in mm, velocities in mm/s, forces in N, stiffness in N/mm, damping in
+/// N·s/m (the damping force is `b · v_mm_s / 1000` N).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct GodObject {
     proxy_mm: DVec3,

@@ -1,22 +1,3 @@
-//! Force safety applied on every servo tick, after the force field and before the device:
-//!
-//! 1. **Emergency stop**: force zero at once, latched (until the flag is reset), bypassing the
-//!    rate limit.
-//! 2. **Watchdog**: when the device is stale, the force field reports stale inputs, the field's
-//!    force is not finite, or the servo refused the device's pose (non-finite, outside the
-//!    workspace, or moving faster than a hand: see [`crate::servo`]), the force ramps
-//!    *linearly* from its last output to zero over `ramp_down_s` (50 ms by default). The ramp
-//!    always runs to zero once started; afterwards the force stays zero until every condition
-//!    has cleared, then fades back in over `fade_in_s`.
-//! 3. **Clamp**: the magnitude is limited to the maximum force (direction kept).
-//! 4. **Rate limit**: the change of force per tick is limited to `max_force_rate_n_per_ms`
-//!    times the tick's duration (direction of the change kept).
-//! 5. **Fade-in** (after a trip, an emergency stop, or at start): the clamped, rate-limited force
-//!    is scaled by `(t − t_fade) / fade_in_s`, so what reaches the device rises linearly from
-//!    zero to its clamped value over `fade_in_s` however much the field asks for.
-//!
-//! Everything is allocation-free and clock-agnostic: the caller passes its time.
-
 use glam::DVec3;
 
 /// Safety limits. Units: N, N/ms, s, mm.
@@ -142,7 +123,26 @@ pub struct SafetyCounters {
     pub non_finite_forces: u64,
 }
 
-/// The per-tick safety filter (see the [module docs](self)).
+/// The per-tick safety filter.
+///
+/// Force safety applied on every servo tick, after the force field and before the device:
+///
+/// 1. **Emergency stop**: force zero at once, latched (until the flag is reset), bypassing the
+///    rate limit.
+/// 2. **Watchdog**: when the device is stale, the force field reports stale inputs, the field's
+///    force is not finite, or the servo refused the device's pose (non-finite, outside the
+///    workspace, or moving faster than a hand: see [`crate::PoseGuard`]), the force ramps
+///    *linearly* from its last output to zero over `ramp_down_s` (50 ms by default). The ramp
+///    always runs to zero once started; afterwards the force stays zero until every condition
+///    has cleared, then fades back in over `fade_in_s`.
+/// 3. **Clamp**: the magnitude is limited to the maximum force (direction kept).
+/// 4. **Rate limit**: the change of force per tick is limited to `max_force_rate_n_per_ms`
+///    times the tick's duration (direction of the change kept).
+/// 5. **Fade-in** (after a trip, an emergency stop, or at start): the clamped, rate-limited force
+///    is scaled by `(t − t_fade) / fade_in_s`, so what reaches the device rises linearly from
+///    zero to its clamped value over `fade_in_s` however much the field asks for.
+///
+/// Everything is allocation-free and clock-agnostic: the caller passes its time.
 #[derive(Clone, Debug)]
 pub struct SafetyFilter {
     max_force_n: f64,

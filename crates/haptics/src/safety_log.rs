@@ -1,7 +1,3 @@
-//! What the servo's safety did over a run, read from its per-tick states on another thread
-//! (the recorder's or the frame loop's): each trip with its time and cause, the stale periods
-//! of the device, the largest force that reached the device, and any non-finite command.
-
 use crate::device::DeviceErrorKind;
 use crate::pose_guard::PoseFault;
 use crate::safety::SafetyMode;
@@ -79,7 +75,11 @@ pub struct Trip {
     pub cause: TripCause,
 }
 
-/// The safety record of a run (see the [module docs](self)); fed every servo state in order.
+/// The safety record of a run; fed every servo state in order.
+///
+/// What the servo's safety did over a run, read from its per-tick states on another thread
+/// (the recorder's or the frame loop's): each trip with its time and cause, the stale periods
+/// of the device, the largest force that reached the device, and any non-finite command.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct SafetyLog {
     /// The trips, at most the first 1000 of them.

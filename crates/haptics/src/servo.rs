@@ -1,21 +1,3 @@
-//! The servo loop: a dedicated thread at 1 kHz that reads the device, asks the force field for
-//! a force, applies [safety](crate::safety), commands the device and publishes its state.
-//!
-//! The per-tick logic is [`ServoCore::tick`], which takes the time as an argument, so that it can
-//! be run on a simulated clock (deterministic tests, replays) exactly as the thread runs it on
-//! the wall clock. [`Servo::spawn`] wraps it in the real-time thread:
-//!
-//! - the period is kept with absolute deadlines (`t0 + k·T`) and `spin_sleep`, so timing error
-//!   does not accumulate; a tick that starts a whole period late counts as an overrun and the
-//!   schedule skips the missed deadlines instead of bursting;
-//! - in a tick nothing allocates, no mutex is shared with other threads and no IO is done:
-//!   the latest [`ServoState`] goes out through a lock-free slot, per-tick records (optional)
-//!   through a bounded channel with `try_send` (a full channel drops and counts);
-//! - statistics ([`ServoStats`]) are kept in histograms allocated before the loop starts and
-//!   published through a slot every `stats_every_ticks` ticks;
-//! - on stop (or if the force field panics) the device is commanded zero force before the
-//!   thread ends.
-
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -129,7 +111,7 @@ pub enum ServoError {
     Panicked,
 }
 
-/// The per-tick logic of the servo, independent of the clock (see the [module docs](self)).
+/// The per-tick logic of the servo, independent of the clock (see [`Servo`]).
 #[derive(Debug)]
 pub struct ServoCore {
     period_s: f64,
@@ -188,7 +170,7 @@ impl ServoCore {
     }
 
     /// Runs one tick at servo time `now_s`: read `device`, check its pose (see
-    /// [`crate::pose_guard`]), compute `field`'s force, apply safety (with the emergency stop
+    /// [`crate::PoseGuard`]), compute `field`'s force, apply safety (with the emergency stop
     /// engaged when `emergency_stop`), command the device. When safety trips (or the emergency
     /// stop engages) the field is told to [restart its contact](ForceField::restart_contact).
     /// Allocation-free.
@@ -384,6 +366,24 @@ struct ThreadOutput {
 }
 
 /// Starts servo threads.
+///
+/// The servo loop: a dedicated thread at 1 kHz that reads the device, asks the force field for
+/// a force, applies [safety](crate::SafetyFilter), commands the device and publishes its state.
+///
+/// The per-tick logic is [`ServoCore::tick`], which takes the time as an argument, so that it can
+/// be run on a simulated clock (deterministic tests, replays) exactly as the thread runs it on
+/// the wall clock. [`Servo::spawn`] wraps it in the real-time thread:
+///
+/// - the period is kept with absolute deadlines (`t0 + k·T`) and `spin_sleep`, so timing error
+///   does not accumulate; a tick that starts a whole period late counts as an overrun and the
+///   schedule skips the missed deadlines instead of bursting;
+/// - in a tick nothing allocates, no mutex is shared with other threads and no IO is done:
+///   the latest [`ServoState`] goes out through a lock-free slot, per-tick records (optional)
+///   through a bounded channel with `try_send` (a full channel drops and counts);
+/// - statistics ([`ServoStats`]) are kept in histograms allocated before the loop starts and
+///   published through a slot every `stats_every_ticks` ticks;
+/// - on stop (or if the force field panics) the device is commanded zero force before the
+///   thread ends.
 #[derive(Debug)]
 pub struct Servo;
 

@@ -1,10 +1,10 @@
-//! A lock-free single-slot exchange between two threads (a thin wrapper over `triple_buffer`):
-//! the writer publishes whole values, the reader always gets the newest one without waiting.
-//! Every hand-off to and from the servo thread goes through one of these.
-
 use triple_buffer::{Input, Output, triple_buffer};
 
 /// Creates a connected writer/reader pair holding `initial` until the first write.
+///
+/// A lock-free single-slot exchange between two threads (a thin wrapper over `triple_buffer`):
+/// the writer publishes whole values, the reader always gets the newest one without waiting.
+/// Every hand-off to and from the servo thread goes through one of these.
 pub fn slot<T: Clone + Send>(initial: T) -> (SlotWriter<T>, SlotReader<T>) {
     let (input, output) = triple_buffer(&(0u64, initial));
     (

@@ -1,6 +1,3 @@
-//! Servo tick statistics gathered without allocation: fixed-bin histograms allocated once when
-//! the servo starts, and a copyable summary ([`ServoStats`]).
-
 /// A histogram of non-negative values with fixed linear bins and an overflow bin; the exact
 /// maximum is kept beside it. Recording never allocates.
 #[derive(Clone, Debug)]
@@ -100,6 +97,9 @@ impl Histogram {
 }
 
 /// A summary of a servo run. All times in µs; copyable, so it crosses threads through a slot.
+///
+/// Servo tick statistics gathered without allocation: fixed-bin histograms allocated once when
+/// the servo starts, and a copyable summary ([`ServoStats`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct ServoStats {
     /// Ticks run.

@@ -1,21 +1,3 @@
-//! [`VirtualDevice`]: a simulated haptic handle (a point mass with damping) pulled toward a
-//! target by a stiff "hand" spring, so that force rendering can be run and tested for stability
-//! without hardware.
-//!
-//! The target is a fixed point, a scripted trajectory (a function of time) or a value set from
-//! another thread (the trainer's mouse) through a lock-free [`slot`](crate::slot()).
-//!
-//! Physics, per sub-step `h` (semi-implicit Euler, force held constant over the servo tick as a
-//! real device's amplifier does — a zero-order hold):
-//!
-//! ```text
-//! F_total = F_commanded + k_hand (x_target − x) − b_hand v − b_device v
-//! v ← v + h F_total / m          x ← x + h v
-//! ```
-//!
-//! Units: x in mm, v in mm/s, forces in N, `k_hand` in N/mm, dampings in N·s/m (so the damping
-//! force is `b · v_mm_s / 1000`), mass in kg.
-
 use glam::{DQuat, DVec3};
 
 use crate::device::{Capabilities, DeviceError, DeviceModel, HapticDevice, ToolState};
@@ -210,7 +192,25 @@ impl Default for VirtualDeviceConfig {
     }
 }
 
-/// A simulated haptic device (see the [module docs](self)).
+/// A simulated haptic device.
+///
+/// [`VirtualDevice`]: a simulated haptic handle (a point mass with damping) pulled toward a
+/// target by a stiff "hand" spring, so that force rendering can be run and tested for stability
+/// without hardware.
+///
+/// The target is a fixed point, a scripted trajectory (a function of time) or a value set from
+/// another thread (the trainer's mouse) through a lock-free [`slot`](crate::slot()).
+///
+/// Physics, per sub-step `h` (semi-implicit Euler, force held constant over the servo tick as a
+/// real device's amplifier does — a zero-order hold):
+///
+/// ```text
+/// F_total = F_commanded + k_hand (x_target − x) − b_hand v − b_device v
+/// v ← v + h F_total / m          x ← x + h v
+/// ```
+///
+/// Units: x in mm, v in mm/s, forces in N, `k_hand` in N/mm, dampings in N·s/m (so the damping
+/// force is `b · v_mm_s / 1000`), mass in kg.
 #[derive(Debug)]
 pub struct VirtualDevice {
     config: VirtualDeviceConfig,

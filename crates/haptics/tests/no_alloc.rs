@@ -12,10 +12,11 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 
 use clem_haptics::udp::{PosePacket, encode_pose_packet};
+use clem_haptics::udp::{UdpConfig, UdpDevice};
 use clem_haptics::{
     ContactPlane, ForceField, HapticDevice, LocalContact, ReferenceField, Servo, ServoConfig,
-    ServoCore, StiffLayer, SurfaceField, SurfaceFieldConfig, TargetSource, UdpConfig, UdpDevice,
-    VirtualClock, VirtualDevice, VirtualDeviceConfig,
+    ServoCore, StiffLayer, SurfaceField, SurfaceFieldConfig, TargetSource, VirtualClock,
+    VirtualDevice, VirtualDeviceConfig,
 };
 use glam::{DQuat, DVec3};
 

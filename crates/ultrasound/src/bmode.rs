@@ -1,34 +1,3 @@
-//! The B-mode frame: scan lines from the probe face through the scene's tissues.
-//!
-//! Per frame, each scan line (one per image column inside the aperture, a linear array) is
-//! cast once against every tissue mesh; the crossings give the line's media in order of
-//! depth (the highest-priority tissue containing a point wins, as for the needle: vessels,
-//! bone, lung, muscle, fat, skin). The line is cast in the *undeformed* tissue: the probe's
-//! press moves material only along the beam ([`crate::press`]), so the pressed line is the
-//! same straight line with its depths remapped, and the vessels' collapse is an affine map
-//! of their cross-section, so a collapsed vessel is the rest mesh cast along a mapped line.
-//! Then each pixel, walking down the line:
-//!
-//! - diffuse echo: the medium's echogenicity times the speckle of the undeformed point
-//!   ([`crate::speckle`]), attenuated by the round trip through the media above
-//!   (dB/cm/MHz × f × path, [`crate::acoustics`]) and each interface's transmission;
-//! - specular echoes at interfaces, `|r| = |Z2 − Z1|/(Z2 + Z1)` times `cos²` of the incidence
-//!   angle, drawn with the pulse's axial extent: bone's surface is bright and everything under
-//!   it is lost (20 dB/cm/MHz), the pleura is bright and the lung beneath is replaced by its
-//!   reverberations with the probe face (A-lines at multiples of the pleura's depth), a
-//!   vessel's lumen is anechoic and the tissue under it brighter (blood attenuates less than
-//!   the time-gain compensation assumes: posterior enhancement);
-//! - the needle: its shaft a bright line where it lies within the elevation beam, with a
-//!   ring-down tail under it, and its tip a bright spot;
-//! - time-gain compensation (the nominal soft-tissue attenuation, undone with depth), the
-//!   gain, and log compression into 8 bits over the dynamic range.
-//!
-//! The work is split by concern: [`crate::imaging`] holds the settings and the beam's
-//! widths; the scan lines' crossings, media, compression and the held probe's cache are in
-//! `lines.rs`, the pixels (the walk down each line, the echoes, the needle, TGC, the lateral
-//! spread and log compression) in `echo.rs`; [`crate::probe`] places the probe and
-//! [`crate::press`] collapses the vessels.
-
 use crate::UltrasoundError;
 use crate::echo;
 use crate::imaging::Imaging;
@@ -178,6 +147,37 @@ pub(crate) struct Indexed {
 }
 
 /// A scene's tissues indexed for B-mode frames.
+///
+/// The B-mode frame: scan lines from the probe face through the scene's tissues.
+///
+/// Per frame, each scan line (one per image column inside the aperture, a linear array) is
+/// cast once against every tissue mesh; the crossings give the line's media in order of
+/// depth (the highest-priority tissue containing a point wins, as for the needle: vessels,
+/// bone, lung, muscle, fat, skin). The line is cast in the *undeformed* tissue: the probe's
+/// press moves material only along the beam ([`crate::press`]), so the pressed line is the
+/// same straight line with its depths remapped, and the vessels' collapse is an affine map
+/// of their cross-section, so a collapsed vessel is the rest mesh cast along a mapped line.
+/// Then each pixel, walking down the line:
+///
+/// - diffuse echo: the medium's echogenicity times the speckle of the undeformed point
+///   ([`crate::speckle`]), attenuated by the round trip through the media above
+///   (dB/cm/MHz × f × path, [`crate::acoustics`]) and each interface's transmission;
+/// - specular echoes at interfaces, `|r| = |Z2 − Z1|/(Z2 + Z1)` times `cos²` of the incidence
+///   angle, drawn with the pulse's axial extent: bone's surface is bright and everything under
+///   it is lost (20 dB/cm/MHz), the pleura is bright and the lung beneath is replaced by its
+///   reverberations with the probe face (A-lines at multiples of the pleura's depth), a
+///   vessel's lumen is anechoic and the tissue under it brighter (blood attenuates less than
+///   the time-gain compensation assumes: posterior enhancement);
+/// - the needle: its shaft a bright line where it lies within the elevation beam, with a
+///   ring-down tail under it, and its tip a bright spot;
+/// - time-gain compensation (the nominal soft-tissue attenuation, undone with depth), the
+///   gain, and log compression into 8 bits over the dynamic range.
+///
+/// The work is split by concern: `imaging.rs` holds the settings ([`crate::Imaging`]) and the beam's
+/// widths; the scan lines' crossings, media, compression and the held probe's cache are in
+/// `lines.rs`, the pixels (the walk down each line, the echoes, the needle, TGC, the lateral
+/// spread and log compression) in `echo.rs`; `probe.rs` places the probe ([`crate::ProbePose`]) and
+/// [`crate::press`] collapses the vessels.
 #[derive(Debug)]
 pub struct UltrasoundScene {
     /// The scene's tissues, in its order (a label is an index here).

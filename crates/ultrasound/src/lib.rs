@@ -6,15 +6,15 @@
 //!   puts the probe on the skin ([`ProbePose`]) for a short-axis, long-axis or needle plane
 //!   ([`ProbePlane`]); [`UltrasoundScene::render`] makes a [`Frame`] (grey pixels, the tissue
 //!   under each pixel, the structures crossed with their areas, the needle tip's pixel).
-//! - [`imaging`]: the imaging settings ([`Imaging`]) and the beam's widths.
-//! - [`probe`]: where the probe sits on the skin and which plane it images.
+//! - [`Imaging`]: the imaging settings, and the beam's widths ([`ELEVATION_SIGMA_MM`]).
+//! - [`ProbePose`]: where the probe sits on the skin and which plane ([`ProbePlane`]) it images.
 //! - [`acoustics`]: impedance, attenuation and echogenicity per tissue, with sources.
 //! - [`speckle`]: Rayleigh speckle fixed to the tissue's undeformed coordinates.
 //! - [`press`]: the probe's force from the skin model, the pressure passed down, the tissue's
 //!   compression, the vessels' tube law (Shapiro 1977) and their collapse.
-//! - [`bmode`]: the scan-line renderer (interfaces, shadowing, the pleura's reverberations,
-//!   posterior enhancement, the needle, TGC and gain) — its docs say how.
-//! - [`bench_frames`]: the headline timing for `clem bench`.
+//! - [`UltrasoundScene`]: the scan-line renderer (interfaces, shadowing, the pleura's
+//!   reverberations, posterior enhancement, the needle, TGC and gain) — its docs say how.
+//! - `bench_frames` (feature `bench`): the headline timing for `clem bench`.
 //!
 //! Physics free of GUI: no window, no GPU; frames are CPU-rendered with rayon over scan lines.
 //!
@@ -85,24 +85,26 @@
 //! ```
 
 pub mod acoustics;
-pub mod bmode;
+mod bmode;
 mod echo;
 mod error;
-pub mod imaging;
+mod imaging;
 mod lines;
 pub mod press;
-pub mod probe;
+mod probe;
 pub mod speckle;
 
 pub use bmode::{
-    Frame, FrameRequest, NO_TISSUE, NeedleState, Structure, UltrasoundScene, VeinWall, VesselState,
+    Frame, FrameRequest, MAX_PRESS_MM, NO_TISSUE, NeedleState, Structure, UltrasoundScene,
+    VeinWall, VesselState,
 };
 pub use error::UltrasoundError;
-pub use imaging::Imaging;
-pub use probe::{ProbePlane, ProbePose};
+pub use imaging::{ELEVATION_SIGMA_MM, Imaging};
+pub use probe::{MAX_OFF_SKIN_MM, ProbePlane, ProbePose, VESSEL_FRAME_RADIUS_MM};
 
 /// Timing of frames of `size × size` pixels on `scene` at its insertion site (short axis,
 /// 8 mm press): the median over `repeats` frames (after one warm-up frame), ms.
+#[cfg(feature = "bench")]
 pub fn bench_frames(
     scene: &UltrasoundScene,
     at_mm: glam::DVec3,

@@ -12,7 +12,7 @@ pub use clem_sim::ProbePlane;
 /// skin point nearest it.
 pub const MAX_OFF_SKIN_MM: f64 = 10.0;
 
-/// The neighbourhood a vessel's local axis is fitted over ([`tube_frame`]), mm (chosen:
+/// The neighbourhood a vessel's local axis is fitted over (`tube_frame`), mm (chosen:
 /// about the diameter of the subclavian vessels, so that the fit sees a short, straight
 /// stretch of the tube).
 pub const VESSEL_FRAME_RADIUS_MM: f64 = 12.0;

@@ -6,7 +6,7 @@
 
 use crate::common;
 
-use clem_haptics::{PosePacket, encode_pose_packet};
+use clem_haptics::udp::{PosePacket, encode_pose_packet};
 use common::{fails, json};
 use glam::{DQuat, DVec3};
 use std::io::{BufRead, BufReader};

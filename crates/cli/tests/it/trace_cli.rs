@@ -5,7 +5,8 @@
 
 use crate::common;
 
-use clem_haptics::{Capabilities, PosePacket, encode_pose_packet};
+use clem_haptics::Capabilities;
+use clem_haptics::udp::{PosePacket, encode_pose_packet};
 use common::{clem, fails, json};
 use glam::{DQuat, DVec3};
 use std::io::{BufRead, BufReader};

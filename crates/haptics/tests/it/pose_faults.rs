@@ -8,9 +8,10 @@
 
 use std::net::UdpSocket;
 
+use clem_haptics::udp::{PosePacket, UdpConfig, UdpDevice, encode_pose_packet};
 use clem_haptics::{
-    Capabilities, DeviceError, ForceField, HapticDevice, PoseFault, PosePacket, SafetyMode,
-    ServoConfig, ServoCore, ServoState, ToolState, UdpConfig, UdpDevice, encode_pose_packet,
+    Capabilities, DeviceError, ForceField, HapticDevice, PoseFault, SafetyMode, ServoConfig,
+    ServoCore, ServoState, ToolState,
 };
 use glam::{DQuat, DVec3};
 

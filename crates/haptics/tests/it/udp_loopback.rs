@@ -9,10 +9,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use clem_haptics::udp::FORCE_FLAG_STALE;
-use clem_haptics::{
-    ForcePacket, PosePacket, SafetyMode, Servo, ServoConfig, ServoState, ToolState, UdpConfig,
-    UdpDevice, decode_force_packet, decode_pose_packet, encode_force_packet, encode_pose_packet,
+use clem_haptics::udp::{
+    ForcePacket, PosePacket, UdpConfig, UdpDevice, decode_force_packet, decode_pose_packet,
+    encode_force_packet, encode_pose_packet,
 };
+use clem_haptics::{SafetyMode, Servo, ServoConfig, ServoState, ToolState};
 use glam::{DQuat, DVec3};
 
 const DRIVER: &str = env!("CARGO_BIN_EXE_clem-udp-driver");

@@ -1,6 +1,7 @@
 //! The report as one self-contained HTML page: inline CSS, the plots as inline SVG (no
 //! scripts, no files beside it, nothing fetched).
 
+use crate::procedure::{Procedure, StoredProcedure};
 use crate::report::{BASELINE, Crossing, CusumSignal, GroupStats, Report};
 
 /// Colour of a procedure's point by outcome.
@@ -54,6 +55,61 @@ pub struct RefLine {
     pub colour: &'static str,
 }
 
+/// The size of a plot and the margins around its drawing area, px.
+const WIDTH: f64 = 740.0;
+const HEIGHT: f64 = 260.0;
+const LEFT: f64 = 62.0;
+const RIGHT: f64 = 205.0;
+const TOP: f64 = 30.0;
+const BOTTOM: f64 = 42.0;
+/// The drawing area's width and height, px.
+const PLOT_W: f64 = WIDTH - LEFT - RIGHT;
+const PLOT_H: f64 = HEIGHT - TOP - BOTTOM;
+
+/// A plot's scales: procedures 1..=n across, `y0..=y1` (round ticks `ys`) up.
+struct Frame {
+    /// Procedures across (at least 1).
+    n: usize,
+    /// The y ticks, bottom to top.
+    ys: Vec<f64>,
+    /// The lowest and the highest y drawn.
+    y0: f64,
+    y1: f64,
+}
+
+impl Frame {
+    /// The scales covering `values`, `refs` and 0..=1.
+    fn new(values: &[Option<f64>], refs: &[RefLine]) -> Self {
+        let mut lo = 0.0f64;
+        let mut hi = 1.0f64;
+        for v in values.iter().flatten().chain(refs.iter().map(|r| &r.y)) {
+            lo = lo.min(*v);
+            hi = hi.max(*v);
+        }
+        let ys = ticks(lo, hi);
+        let (y0, y1) = (
+            ys.first().copied().unwrap_or(lo),
+            ys.last().copied().unwrap_or(hi),
+        );
+        Self {
+            n: values.len().max(1),
+            ys,
+            y0,
+            y1,
+        }
+    }
+
+    /// Where procedure `x` (1-based) is across, px.
+    fn x(&self, x: f64) -> f64 {
+        LEFT + (x - 0.5) / self.n as f64 * PLOT_W
+    }
+
+    /// Where `y` is down, px.
+    fn y(&self, y: f64) -> f64 {
+        TOP + (self.y1 - y) / (self.y1 - self.y0).max(1e-9) * PLOT_H
+    }
+}
+
 /// One plot: the value after each procedure (x = 1..n), points coloured per procedure,
 /// joined by a line when `join`; `refs` drawn across.
 pub fn svg_chart(
@@ -64,98 +120,116 @@ pub fn svg_chart(
     refs: &[RefLine],
     join: bool,
 ) -> String {
-    let (w, h) = (740.0, 260.0);
-    let (left, right, top, bottom) = (62.0, 205.0, 30.0, 42.0);
-    let (pw, ph) = (w - left - right, h - top - bottom);
-    let n = values.len().max(1);
-    let mut lo = 0.0f64;
-    let mut hi = 1.0f64;
-    for v in values.iter().flatten().chain(refs.iter().map(|r| &r.y)) {
-        lo = lo.min(*v);
-        hi = hi.max(*v);
-    }
-    let ys = ticks(lo, hi);
-    let (y0, y1) = (
-        ys.first().copied().unwrap_or(lo),
-        ys.last().copied().unwrap_or(hi),
-    );
-    let sx = |x: f64| left + (x - 0.5) / n as f64 * pw;
-    let sy = |y: f64| top + (y1 - y) / (y1 - y0).max(1e-9) * ph;
+    let frame = Frame::new(values, refs);
+    let t = escape(title);
     let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" viewBox=\"0 0 {w} {h}\" role=\"img\" aria-label=\"{t}\">\n\
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{WIDTH}\" height=\"{HEIGHT}\" viewBox=\"0 0 {WIDTH} {HEIGHT}\" role=\"img\" aria-label=\"{t}\">\n\
          <style>.t {{ font: bold 14px sans-serif; }} .a {{ font: 11px sans-serif; }}</style>\n\
-         <text x=\"{left}\" y=\"18\" class=\"t\">{t}</text>\n\
-         <rect x=\"{left}\" y=\"{top}\" width=\"{pw}\" height=\"{ph}\" fill=\"none\" stroke=\"#999\"/>\n",
-        t = escape(title)
+         <text x=\"{LEFT}\" y=\"18\" class=\"t\">{t}</text>\n\
+         <rect x=\"{LEFT}\" y=\"{TOP}\" width=\"{PLOT_W}\" height=\"{PLOT_H}\" fill=\"none\" stroke=\"#999\"/>\n"
     );
-    for y in &ys {
-        let py = sy(*y);
+    s.push_str(&axes(&frame, y_label));
+    s.push_str(&ref_lines(&frame, refs));
+    if join {
+        s.push_str(&curve(&frame, values));
+    }
+    s.push_str(&points(&frame, values, colours));
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The y grid with its ticks, the procedure numbers across (about 20 at most) and both axes'
+/// labels.
+fn axes(frame: &Frame, y_label: &str) -> String {
+    let mut s = String::new();
+    for y in &frame.ys {
+        let py = frame.y(*y);
         s.push_str(&format!(
-            "<line x1=\"{left}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"#e5e5e5\"/>\
+            "<line x1=\"{LEFT}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"#e5e5e5\"/>\
              <text x=\"{:.1}\" y=\"{:.1}\" class=\"a\" text-anchor=\"end\">{}</text>\n",
-            left + pw,
-            left - 6.0,
+            LEFT + PLOT_W,
+            LEFT - 6.0,
             py + 4.0,
             fmt_tick(*y)
         ));
     }
+    let n = frame.n;
     let every = n.div_ceil(20);
     for i in (1..=n).filter(|i| (i - 1) % every == 0 || *i == n) {
-        let px = sx(i as f64);
+        let px = frame.x(i as f64);
         s.push_str(&format!(
             "<text x=\"{px:.1}\" y=\"{:.1}\" class=\"a\" text-anchor=\"middle\">{i}</text>\n",
-            top + ph + 16.0
+            TOP + PLOT_H + 16.0
         ));
     }
     s.push_str(&format!(
         "<text x=\"{:.1}\" y=\"{:.1}\" class=\"a\" text-anchor=\"middle\">procedure</text>\n\
          <text x=\"14\" y=\"{:.1}\" class=\"a\" text-anchor=\"middle\" transform=\"rotate(-90 14 {:.1})\">{}</text>\n",
-        left + pw / 2.0,
-        h - 6.0,
-        top + ph / 2.0,
-        top + ph / 2.0,
+        LEFT + PLOT_W / 2.0,
+        HEIGHT - 6.0,
+        TOP + PLOT_H / 2.0,
+        TOP + PLOT_H / 2.0,
         escape(y_label)
     ));
+    s
+}
+
+/// The dashed reference lines with their labels at the right.
+fn ref_lines(frame: &Frame, refs: &[RefLine]) -> String {
+    let mut s = String::new();
     for r in refs {
-        let py = sy(r.y);
+        let py = frame.y(r.y);
         s.push_str(&format!(
-            "<line x1=\"{left}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"{c}\" stroke-dasharray=\"6 4\"/>\
+            "<line x1=\"{LEFT}\" y1=\"{py:.1}\" x2=\"{:.1}\" y2=\"{py:.1}\" stroke=\"{c}\" stroke-dasharray=\"6 4\"/>\
              <text x=\"{:.1}\" y=\"{:.1}\" class=\"a\" fill=\"{c}\">{}</text>\n",
-            left + pw,
-            left + pw + 6.0,
+            LEFT + PLOT_W,
+            LEFT + PLOT_W + 6.0,
             py + 4.0,
             escape(&r.label),
             c = r.colour
         ));
     }
-    if join {
-        let mut d = String::new();
-        for (i, v) in values.iter().enumerate() {
-            if let Some(v) = v {
-                let cmd = if d.is_empty() { 'M' } else { 'L' };
-                d.push_str(&format!("{cmd}{:.1},{:.1} ", sx(i as f64 + 1.0), sy(*v)));
-            }
-        }
-        if !d.is_empty() {
-            s.push_str(&format!(
-                "<path d=\"{}\" fill=\"none\" stroke=\"#34495e\" stroke-width=\"1.5\"/>\n",
-                d.trim_end()
+    s
+}
+
+/// The line through the values there are (nothing without any).
+fn curve(frame: &Frame, values: &[Option<f64>]) -> String {
+    let mut d = String::new();
+    for (i, v) in values.iter().enumerate() {
+        if let Some(v) = v {
+            let cmd = if d.is_empty() { 'M' } else { 'L' };
+            d.push_str(&format!(
+                "{cmd}{:.1},{:.1} ",
+                frame.x(i as f64 + 1.0),
+                frame.y(*v)
             ));
         }
     }
+    if d.is_empty() {
+        return d;
+    }
+    format!(
+        "<path d=\"{}\" fill=\"none\" stroke=\"#34495e\" stroke-width=\"1.5\"/>\n",
+        d.trim_end()
+    )
+}
+
+/// A point per value, coloured by `colours` (in order), with its procedure and value as a
+/// tooltip.
+fn points(frame: &Frame, values: &[Option<f64>], colours: &[&str]) -> String {
+    let mut s = String::new();
     for (i, v) in values.iter().enumerate() {
         if let Some(v) = v {
             let colour = colours.get(i).copied().unwrap_or("#34495e");
             s.push_str(&format!(
                 "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"4\" fill=\"{colour}\"><title>procedure {}: {}</title></circle>\n",
-                sx(i as f64 + 1.0),
-                sy(*v),
+                frame.x(i as f64 + 1.0),
+                frame.y(*v),
                 i + 1,
                 fmt_tick(*v)
             ));
         }
     }
-    s.push_str("</svg>\n");
     s
 }
 
@@ -246,123 +320,26 @@ fn trend(r: &Report) -> String {
 /// The report page. `source` names the database (shown in the header), `generated_at` the
 /// time it was made.
 pub fn report_html(r: &Report, source: &str, generated_at: &str) -> String {
-    let c = &r.cusum_params;
-    let n = r.procedures.len();
     let colours: Vec<&str> = r
         .procedures
         .iter()
         .map(|p| outcome_colour(&p.procedure.outcome))
         .collect();
-    let ttf: Vec<Option<f64>> = r
-        .procedures
-        .iter()
-        .map(|p| p.procedure.time_to_flashback_s)
-        .collect();
-    let attempts: Vec<Option<f64>> = r
-        .procedures
-        .iter()
-        .map(|p| Some(f64::from(p.procedure.attempts)))
-        .collect();
-    let score: Vec<Option<f64>> = r
-        .procedures
-        .iter()
-        .map(|p| Some(p.procedure.score))
-        .collect();
-    let baseline_ref = |g: &GroupStats, v: Option<f64>, unit: &str| -> Vec<RefLine> {
-        match (g.n, v) {
-            (0, _) | (_, None) => Vec::new(),
-            (_, Some(v)) => vec![RefLine {
-                y: v,
-                label: format!("first {BASELINE} (mean): {}{unit}", fmt_tick(v)),
-                colour: "#2980b9",
-            }],
-        }
-    };
-    let (h0, h1) = (c.h0(), c.h1());
-    let mut cusum_refs = vec![
-        RefLine {
-            y: h1,
-            label: format!("h1 = {h1:.2} (unacceptable)"),
-            colour: "#c0392b",
-        },
-        RefLine {
-            y: 0.0,
-            label: "0".to_owned(),
-            colour: "#999999",
-        },
-    ];
-    let lowest = r.cusum.iter().copied().fold(0.0f64, f64::min);
-    let mut k = 1.0;
-    while k == 1.0 || -k * h0 >= lowest - h0 * 0.999 {
-        cusum_refs.push(RefLine {
-            y: -k * h0,
-            label: format!("−{k:.0}·h0 = {:.2} (acceptable)", -k * h0),
-            colour: "#2a9d4a",
-        });
-        k += 1.0;
-        if k > 20.0 {
-            break;
-        }
-    }
-    let cusum_vals: Vec<Option<f64>> = r.cusum.iter().map(|v| Some(*v)).collect();
-    let mut events: Vec<String> = r
-        .crossings
-        .iter()
-        .map(|x| match *x {
-            Crossing::AboveH1(i) => format!(
-                "rose above h1 at procedure {i} (failure rate signalled as no better than the unacceptable {})",
-                pct(c.unacceptable)
-            ),
-            Crossing::BackBelowH1(i) => format!("fell back below h1 at procedure {i}"),
-            Crossing::BelowMinusH0 { at, k } => format!(
-                "fell below −{k}·h0 at procedure {at} (failure rate signalled as no worse than the acceptable {})",
-                pct(c.acceptable)
-            ),
-        })
-        .collect();
-    let last_value = r.cusum.last().copied().unwrap_or(0.0);
-    let signal = if events.is_empty() {
-        format!(
-            "The curve has crossed neither limit yet: no decision (C = {last_value:.3} after {n} procedures)."
-        )
-    } else {
-        let first = events.remove(0);
-        let rest = if events.is_empty() {
-            String::new()
-        } else {
-            format!("; then it {}", events.join("; "))
-        };
-        format!(
-            "The curve {first}{rest}. C = {last_value:.3} after {n} procedures{}.",
-            match r.signal {
-                Some(CusumSignal::Unacceptable(_)) if last_value < c.h1() => ", below h1",
-                _ => "",
-            }
-        )
-    };
-    let first = r
-        .procedures
-        .first()
-        .map(|p| p.procedure.started_at.as_str());
-    let last = r.procedures.last().map(|p| p.procedure.started_at.as_str());
-    let mut rows = String::new();
-    for (i, (p, cs)) in r.procedures.iter().zip(&r.cusum).enumerate() {
-        let q = &p.procedure;
-        rows.push_str(&format!(
-            "<tr><td>{}</td><td>{}</td><td>{}</td><td style=\"color:{}\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.0}</td><td>{:.3}</td></tr>\n",
-            i + 1,
-            p.id,
-            escape(&q.started_at),
-            outcome_colour(&q.outcome),
-            escape(&q.outcome),
-            escape(&if q.complications.is_empty() { "none".to_owned() } else { q.complications.join(", ") }),
-            q.attempts,
-            q.redirections,
-            opt_s(q.time_to_flashback_s),
-            q.score,
-            cs
-        ));
-    }
+    [
+        head(&r.trainee),
+        intro(r, source, generated_at),
+        format!("<h2>Trend</h2>\n<p>{}</p>\n\n", escape(&trend(r))),
+        rates_table(r),
+        learning_curves(r, &colours),
+        cusum_section(r, &colours),
+        procedures_table(r),
+        "</body>\n</html>\n".to_owned(),
+    ]
+    .concat()
+}
+
+/// The page's head (title, inline style sheet) and the opening of its body.
+fn head(trainee: &str) -> String {
     format!(
         r#"<!DOCTYPE html>
 <html lang="en">
@@ -382,21 +359,176 @@ code, pre {{ background: #f6f6f6; }}
 </style>
 </head>
 <body>
-<h1>Training record: {trainee}</h1>
+"#,
+        trainee = escape(trainee)
+    )
+}
+
+/// The heading: whose record, how many procedures over which dates, from which database,
+/// made when and by which clem; the points' colour legend.
+fn intro(r: &Report, source: &str, generated_at: &str) -> String {
+    let started = |p: Option<&StoredProcedure>| p.map(|p| escape(&p.procedure.started_at));
+    let range = match (started(r.procedures.first()), started(r.procedures.last())) {
+        (Some(a), Some(b)) => format!(", {a} to {b}"),
+        _ => String::new(),
+    };
+    format!(
+        r#"<h1>Training record: {trainee}</h1>
 <p>{n} procedures{range}. Records: <code>{source}</code>; report made {generated_at} by clem {version}.</p>
 <p class="legend">Points by outcome: <span style="color:#2a9d4a">● success</span><span style="color:#c0392b">● arterial puncture</span><span style="color:#8e44ad">● pneumothorax</span><span style="color:#7f8c8d">● no vein reached / stopped</span></p>
 
-<h2>Trend</h2>
-<p>{trend}</p>
+"#,
+        trainee = escape(&r.trainee),
+        n = r.procedures.len(),
+        source = escape(source),
+        generated_at = escape(generated_at),
+        version = env!("CARGO_PKG_VERSION"),
+    )
+}
 
-<h2>Outcomes and complication rates</h2>
+/// The outcomes and complication rates of all procedures, the first five, those after and
+/// the last five.
+fn rates_table(r: &Report) -> String {
+    format!(
+        r#"<h2>Outcomes and complication rates</h2>
 <table>
 <tr><th></th><th>procedures</th><th>success</th><th>any complication</th><th>arterial puncture</th><th>pneumothorax</th><th>mean needle passes</th><th>mean time to flashback</th><th>mean score</th></tr>
-{all}{first5}{after5}{last5}</table>
+{}{}{}{}</table>
 
-<h2>Learning curves</h2>
-{ttf_chart}{attempts_chart}{score_chart}
-<h2>CUSUM of failures</h2>
+"#,
+        stats_row("all", &r.overall),
+        stats_row(&format!("first {BASELINE}"), &r.first_five),
+        stats_row(&format!("after the first {BASELINE}"), &r.after_first_five),
+        stats_row(&format!("last {BASELINE}"), &r.last_five),
+    )
+}
+
+/// The first five's mean `v` as a reference line, when there is one.
+fn baseline_ref(first_five: &GroupStats, v: Option<f64>, unit: &str) -> Vec<RefLine> {
+    match (first_five.n, v) {
+        (0, _) | (_, None) => Vec::new(),
+        (_, Some(v)) => vec![RefLine {
+            y: v,
+            label: format!("first {BASELINE} (mean): {}{unit}", fmt_tick(v)),
+            colour: "#2980b9",
+        }],
+    }
+}
+
+/// The learning curves: time to flashback, needle passes and score per procedure, each
+/// against the first five's mean.
+fn learning_curves(r: &Report, colours: &[&str]) -> String {
+    let each = |value: fn(&Procedure) -> Option<f64>| -> Vec<Option<f64>> {
+        r.procedures.iter().map(|p| value(&p.procedure)).collect()
+    };
+    let f = &r.first_five;
+    let charts = [
+        svg_chart(
+            "Time to flashback",
+            "s",
+            &each(|p| p.time_to_flashback_s),
+            colours,
+            &baseline_ref(f, f.time_to_flashback_s, " s"),
+            false,
+        ),
+        svg_chart(
+            "Needle passes",
+            "passes",
+            &each(|p| Some(f64::from(p.attempts))),
+            colours,
+            &baseline_ref(f, Some(f.attempts), ""),
+            false,
+        ),
+        svg_chart(
+            "Score",
+            "score",
+            &each(|p| Some(p.score)),
+            colours,
+            &baseline_ref(f, Some(f.score), ""),
+            false,
+        ),
+    ];
+    format!("<h2>Learning curves</h2>\n{}\n", charts.concat())
+}
+
+/// The CUSUM's decision limits as reference lines: h1, zero, and −k·h0 down to below the
+/// curve's lowest point (at least −h0, at most −20·h0).
+fn cusum_refs(r: &Report) -> Vec<RefLine> {
+    let (h0, h1) = (r.cusum_params.h0(), r.cusum_params.h1());
+    let mut refs = vec![
+        RefLine {
+            y: h1,
+            label: format!("h1 = {h1:.2} (unacceptable)"),
+            colour: "#c0392b",
+        },
+        RefLine {
+            y: 0.0,
+            label: "0".to_owned(),
+            colour: "#999999",
+        },
+    ];
+    let lowest = r.cusum.iter().copied().fold(0.0f64, f64::min);
+    let mut k = 1.0;
+    while k == 1.0 || -k * h0 >= lowest - h0 * 0.999 {
+        refs.push(RefLine {
+            y: -k * h0,
+            label: format!("−{k:.0}·h0 = {:.2} (acceptable)", -k * h0),
+            colour: "#2a9d4a",
+        });
+        k += 1.0;
+        if k > 20.0 {
+            break;
+        }
+    }
+    refs
+}
+
+/// What the CUSUM curve has signalled: each crossing of a limit in order, and where it ends.
+fn cusum_verdict(r: &Report) -> String {
+    let c = &r.cusum_params;
+    let n = r.procedures.len();
+    let mut events: Vec<String> = r
+        .crossings
+        .iter()
+        .map(|x| match *x {
+            Crossing::AboveH1(i) => format!(
+                "rose above h1 at procedure {i} (failure rate signalled as no better than the unacceptable {})",
+                pct(c.unacceptable)
+            ),
+            Crossing::BackBelowH1(i) => format!("fell back below h1 at procedure {i}"),
+            Crossing::BelowMinusH0 { at, k } => format!(
+                "fell below −{k}·h0 at procedure {at} (failure rate signalled as no worse than the acceptable {})",
+                pct(c.acceptable)
+            ),
+        })
+        .collect();
+    let last_value = r.cusum.last().copied().unwrap_or(0.0);
+    if events.is_empty() {
+        return format!(
+            "The curve has crossed neither limit yet: no decision (C = {last_value:.3} after {n} procedures)."
+        );
+    }
+    let first = events.remove(0);
+    let rest = if events.is_empty() {
+        String::new()
+    } else {
+        format!("; then it {}", events.join("; "))
+    };
+    format!(
+        "The curve {first}{rest}. C = {last_value:.3} after {n} procedures{}.",
+        match r.signal {
+            Some(CusumSignal::Unacceptable(_)) if last_value < c.h1() => ", below h1",
+            _ => "",
+        }
+    )
+}
+
+/// The CUSUM of failures: the method and its parameters, the chart, and its verdict.
+fn cusum_section(r: &Report, colours: &[&str]) -> String {
+    let c = &r.cusum_params;
+    let values: Vec<Option<f64>> = r.cusum.iter().map(|v| Some(*v)).collect();
+    format!(
+        r#"<h2>CUSUM of failures</h2>
 <p>Bolsin &amp; Colson, "The use of the Cusum technique in the assessment of trainee competence in new procedures", Int J Qual Health Care 2000;12:433–8. A failure is any outcome other than success. Acceptable failure rate p0 = {p0}, unacceptable p1 = {p1}, risks α = {alpha}, β = {beta}:</p>
 <pre>P  = ln(p1/p0)            = {pp:.4}
 Q  = ln((1−p0)/(1−p1))    = {qq:.4}
@@ -404,53 +536,9 @@ s  = Q/(P+Q)              = {s:.4}   (a success subtracts s, a failure adds 1 �
 h0 = ln((1−α)/β)/(P+Q)    = {h0:.4}  (lower limits −h0, −2·h0, …: acceptable)
 h1 = ln((1−β)/α)/(P+Q)    = {h1:.4}  (upper limit h1: unacceptable)
 C_n = C_(n−1) + x_n − s,  C_0 = 0,  x_n = 1 for a failure</pre>
-{cusum_chart}<p>{signal}</p>
+{chart}<p>{verdict}</p>
 
-<h2>Procedures</h2>
-<table>
-<tr><th>#</th><th>id</th><th>started (UTC)</th><th>outcome</th><th>complications</th><th>needle passes</th><th>redirections</th><th>time to flashback</th><th>score</th><th>CUSUM</th></tr>
-{rows}</table>
-<p>Needle passes are skin punctures; time to flashback runs from the first skin contact to the vein's lumen. The score's rules are clem-sim's (docs/scoring.md): 0 unless the vein is reached; 100 minus 15 per extra needle pass, 5 per redirection, 10 for a needle steeper than 45° to the skin, 10 for aiming more than 30° away from the sternal notch.</p>
-</body>
-</html>
 "#,
-        trainee = escape(&r.trainee),
-        range = match (first, last) {
-            (Some(a), Some(b)) => format!(", {} to {}", escape(a), escape(b)),
-            _ => String::new(),
-        },
-        source = escape(source),
-        generated_at = escape(generated_at),
-        version = env!("CARGO_PKG_VERSION"),
-        trend = escape(&trend(r)),
-        all = stats_row("all", &r.overall),
-        first5 = stats_row(&format!("first {BASELINE}"), &r.first_five),
-        after5 = stats_row(&format!("after the first {BASELINE}"), &r.after_first_five),
-        last5 = stats_row(&format!("last {BASELINE}"), &r.last_five),
-        ttf_chart = svg_chart(
-            "Time to flashback",
-            "s",
-            &ttf,
-            &colours,
-            &baseline_ref(&r.first_five, r.first_five.time_to_flashback_s, " s"),
-            false
-        ),
-        attempts_chart = svg_chart(
-            "Needle passes",
-            "passes",
-            &attempts,
-            &colours,
-            &baseline_ref(&r.first_five, Some(r.first_five.attempts), ""),
-            false
-        ),
-        score_chart = svg_chart(
-            "Score",
-            "score",
-            &score,
-            &colours,
-            &baseline_ref(&r.first_five, Some(r.first_five.score), ""),
-            false
-        ),
         p0 = pct(c.acceptable),
         p1 = pct(c.unacceptable),
         alpha = c.alpha,
@@ -458,14 +546,53 @@ C_n = C_(n−1) + x_n − s,  C_0 = 0,  x_n = 1 for a failure</pre>
         pp = c.p(),
         qq = c.q(),
         s = c.s(),
-        cusum_chart = svg_chart(
+        h0 = c.h0(),
+        h1 = c.h1(),
+        chart = svg_chart(
             "CUSUM of failures",
             "cumulative sum",
-            &cusum_vals,
-            &colours,
-            &cusum_refs,
+            &values,
+            colours,
+            &cusum_refs(r),
             true
         ),
+        verdict = cusum_verdict(r),
+    )
+}
+
+/// Every procedure in order with its outcome, counts, time, score and the CUSUM after it,
+/// and what the columns mean.
+fn procedures_table(r: &Report) -> String {
+    let mut rows = String::new();
+    for (i, (p, cs)) in r.procedures.iter().zip(&r.cusum).enumerate() {
+        let q = &p.procedure;
+        let complications = if q.complications.is_empty() {
+            "none".to_owned()
+        } else {
+            q.complications.join(", ")
+        };
+        rows.push_str(&format!(
+            "<tr><td>{}</td><td>{}</td><td>{}</td><td style=\"color:{}\">{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.0}</td><td>{:.3}</td></tr>\n",
+            i + 1,
+            p.id,
+            escape(&q.started_at),
+            outcome_colour(&q.outcome),
+            escape(&q.outcome),
+            escape(&complications),
+            q.attempts,
+            q.redirections,
+            opt_s(q.time_to_flashback_s),
+            q.score,
+            cs
+        ));
+    }
+    format!(
+        r#"<h2>Procedures</h2>
+<table>
+<tr><th>#</th><th>id</th><th>started (UTC)</th><th>outcome</th><th>complications</th><th>needle passes</th><th>redirections</th><th>time to flashback</th><th>score</th><th>CUSUM</th></tr>
+{rows}</table>
+<p>Needle passes are skin punctures; time to flashback runs from the first skin contact to the vein's lumen. The score's rules are clem-sim's (docs/scoring.md): 0 unless the vein is reached; 100 minus 15 per extra needle pass, 5 per redirection, 10 for a needle steeper than 45° to the skin, 10 for aiming more than 30° away from the sternal notch.</p>
+"#
     )
 }
 

@@ -16,7 +16,7 @@
 //! refused with one line and left byte for byte as it was (it is inspected read-only before
 //! anything is written).
 
-mod error;
+pub mod error;
 pub mod html;
 pub mod location;
 pub mod procedure;

@@ -87,18 +87,3 @@ pub fn spell(statement: &str, dialect: Dialect) -> String {
         .replace("{real}", real)
         .replace("{blob}", blob)
 }
-
-/// The columns a procedure is read with, in [`crate::store`]'s order.
-pub const COLUMNS: &str = "id, trainee, started_at, scene, patient, device, device_model, params, \
-     outcome, complications, attempts, redirections, time_to_flashback_s, angle_to_skin_deg, \
-     angle_to_notch_deg, max_depth_mm, bone_contacts, duration_s, closest_artery_mm, \
-     closest_pleura_mm, score, log_path";
-
-/// The columns a procedure is written with (all but `id`), in [`crate::store`]'s order.
-pub const INSERT_COLUMNS: &str = "trainee, started_at, scene, patient, device, device_model, \
-     params, outcome, complications, attempts, redirections, time_to_flashback_s, \
-     angle_to_skin_deg, angle_to_notch_deg, max_depth_mm, bone_contacts, duration_s, \
-     closest_artery_mm, closest_pleura_mm, score, log_path, log_gz, clem_version";
-
-/// How many [`INSERT_COLUMNS`] there are.
-pub const INSERT_COUNT: usize = 23;

@@ -4,6 +4,7 @@
 
 use crate::common;
 
+use clem_records::error::Cause;
 use clem_records::report::CusumSignal;
 use clem_records::{
     CusumParams, Filter, Location, Procedure, Records, RecordsError, Report, SessionLog,
@@ -35,6 +36,7 @@ both_backends!(log_round_trip, the_log_is_stored_compressed_and_read_back);
 both_backends!(migrations, migrations_from_the_first_schema_version);
 both_backends!(concurrent, two_writers_at_once_keep_all_their_rows);
 both_backends!(newer_schema, a_newer_schema_is_refused_and_left_as_it_was);
+both_backends!(every_column, every_column_reads_back_as_written);
 
 fn two_trainees_listed_apart_and_in_order(location: &Location) {
     let mut r = Records::open(location).unwrap();
@@ -235,6 +237,109 @@ fn the_log_is_stored_compressed_and_read_back(location: &Location) {
     assert!(r.get(9999).unwrap().is_none());
 }
 
+fn every_column_reads_back_as_written(location: &Location) {
+    let mut r = Records::open(location).unwrap();
+    // Every value distinct, so that two columns swapped in the row mapping show.
+    let p = Procedure {
+        trainee: "lou".to_owned(),
+        started_at: "2026-12-11T08:00:00.000Z".to_owned(),
+        scene: "patients/p7".to_owned(),
+        patient: Some("seed 7".to_owned()),
+        device: Some("udp:127.0.0.1:9000".to_owned()),
+        device_model: Some("touch".to_owned()),
+        params: Some("shipped: skin, fat".to_owned()),
+        outcome: "pneumothorax".to_owned(),
+        complications: vec!["arterial_puncture".to_owned(), "pneumothorax".to_owned()],
+        attempts: 3,
+        redirections: 2,
+        time_to_flashback_s: Some(7.25),
+        angle_to_skin_deg: Some(31.5),
+        angle_to_notch_deg: Some(12.75),
+        max_depth_mm: 44.5,
+        bone_contacts: Some(4),
+        duration_s: Some(61.0),
+        closest_artery_mm: Some(1.5),
+        closest_pleura_mm: Some(0.25),
+        score: 15.0,
+        log: Some(SessionLog {
+            path: Some("runs/7/session.jsonl".to_owned()),
+            jsonl: b"{\"kind\":\"header\"}\n".to_vec(),
+        }),
+    };
+    let id = r.record(&p).unwrap();
+    let back = r.get(id).unwrap().unwrap();
+    assert_eq!(
+        back.procedure,
+        Procedure {
+            log: None,
+            ..p.clone()
+        }
+    );
+    assert_eq!(back.log_path.as_deref(), Some("runs/7/session.jsonl"));
+    assert!(back.log_bytes.is_some_and(|b| b > 0), "{back:?}");
+    assert_eq!(r.list(&Filter::trainee("lou")).unwrap(), [back]);
+    assert_eq!(r.log(id).unwrap(), p.log);
+}
+
+#[test]
+fn a_folder_that_cannot_be_made_or_a_folder_as_the_file_is_one_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, "not a folder\n").unwrap();
+    let under_a_file = Location::Sqlite(file.join("clem").join("records.sqlite"));
+    let err = Records::open(&under_a_file).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        matches!(&err, RecordsError::Folder { folder, .. } if *folder == file.join("clem")),
+        "{message}"
+    );
+    // The file system's error is kept as the source, and its text is in the one line.
+    let source = std::error::Error::source(&err).unwrap();
+    assert!(
+        source.downcast_ref::<std::io::Error>().is_some(),
+        "{source:?}"
+    );
+    assert!(message.contains(&source.to_string()), "{message}");
+    assert!(message.contains(&under_a_file.display()) && !message.contains('\n'));
+    let err = Records::open(&Location::Sqlite(dir.path().to_path_buf())).unwrap_err();
+    assert!(matches!(err, RecordsError::Unusable { .. }), "{err}");
+    assert!(err.to_string().contains("a folder"), "{err}");
+}
+
+#[test]
+fn an_unreadable_stored_log_is_one_line_naming_the_procedure() {
+    let (_dir, location) = fresh_sqlite();
+    let mut r = Records::open(&location).unwrap();
+    let id = r
+        .record(&procedure(
+            "mo",
+            "2026-12-12T08:00:00.000Z",
+            "success",
+            90.0,
+        ))
+        .unwrap();
+    let c = rusqlite::Connection::open(location.path().unwrap()).unwrap();
+    c.execute(
+        "UPDATE procedures SET log_gz = x'1f8b00ff' WHERE id = ?1",
+        [id],
+    )
+    .unwrap();
+    let err = r.log(id).unwrap_err();
+    let message = err.to_string();
+    assert!(
+        matches!(&err, RecordsError::Log { id: at, .. } if *at == id),
+        "{message}"
+    );
+    assert!(message.contains(&format!("procedure {id}")), "{message}");
+    let source = std::error::Error::source(&err).unwrap();
+    assert!(
+        source.downcast_ref::<std::io::Error>().is_some(),
+        "{source:?}"
+    );
+    // The row itself still reads.
+    assert_eq!(r.get(id).unwrap().unwrap().log_bytes, Some(4));
+}
+
 /// The first schema's table, written without clem-records' newer columns, as a clem of
 /// schema version 1 wrote it.
 fn insert_v1_row(location: &Location) {
@@ -258,16 +363,37 @@ fn migrations_from_the_first_schema_version(location: &Location) {
     {
         let mut v1 = Records::open_at_version(location, 1).unwrap();
         assert_eq!(v1.schema_version().unwrap(), 1);
-        // A version-1 database lacks the newer columns: a full record cannot be written.
-        assert!(matches!(
-            v1.record(&procedure(
+        // A version-1 database lacks the newer columns: a full record cannot be written, and
+        // the backend's error comes with it.
+        let err = v1
+            .record(&procedure(
                 "eve",
                 "2026-12-01T08:00:00.000Z",
                 "success",
-                100.0
-            )),
-            Err(RecordsError::Write { .. })
-        ));
+                100.0,
+            ))
+            .unwrap_err();
+        let message = err.to_string();
+        assert!(
+            matches!(
+                (&err, location),
+                (
+                    RecordsError::Write {
+                        source: Cause::Sqlite(_),
+                        ..
+                    },
+                    Location::Sqlite(_)
+                ) | (
+                    RecordsError::Write {
+                        source: Cause::Postgres(_),
+                        ..
+                    },
+                    Location::Postgres(_)
+                )
+            ),
+            "{message}"
+        );
+        assert!(message.contains("patient"), "{message}");
     }
     insert_v1_row(location);
     let mut r = Records::open(location).unwrap();
@@ -579,6 +705,13 @@ fn an_unreachable_server_is_one_line_without_the_password() {
         "{message}"
     );
     assert!(message.contains("127.0.0.1:1"), "{message}");
+    // The client's error is the source; the message carries its text.
+    let source = std::error::Error::source(&err).unwrap();
+    assert!(
+        matches!(source.downcast_ref::<Cause>(), Some(Cause::Postgres(_))),
+        "{source:?}"
+    );
+    assert!(message.ends_with(&source.to_string()), "{message}");
 }
 
 #[test]

@@ -53,7 +53,7 @@ impl Default for RecordsOptions {
 pub struct RunInfo {
     /// The trainee.
     pub trainee: String,
-    /// When the procedure started, UTC (`clem_records::time::now_utc`).
+    /// When the procedure started, UTC (`clem_records::now_utc`).
     pub started_at: String,
     /// The scene: `builtin` or its folder.
     pub scene: String,
@@ -415,7 +415,7 @@ impl WindowRecords {
             std::process::id(),
             self.logs_started
         ));
-        let started = (path.clone(), clem_records::time::now_utc());
+        let started = (path.clone(), clem_records::now_utc());
         if self.current.is_none() {
             self.current = Some(started);
         } else {

@@ -4,7 +4,8 @@
 use crate::sim_cmd::SimArgs;
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use clem_records::{CusumParams, Filter, Location, Records, Report};
+use clem_records::report::{CusumParams, Report};
+use clem_records::{Filter, Location, Records};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
@@ -148,7 +149,7 @@ fn open_to_read(location: &Location) -> Result<Records> {
 fn filter(trainee: Option<&str>, since: Option<&str>) -> Result<Filter> {
     Ok(Filter {
         trainee: trainee.map(str::to_owned),
-        since: since.map(clem_records::time::parse_since).transpose()?,
+        since: since.map(clem_records::parse_since).transpose()?,
     })
 }
 
@@ -220,11 +221,7 @@ fn report(location: &Location, a: &ReportArgs) -> Result<()> {
         );
     }
     let report = Report::new(&a.trainee, procedures, params)?;
-    let html = clem_records::html::report_html(
-        &report,
-        &location.display(),
-        &clem_records::time::now_utc(),
-    );
+    let html = clem_records::report_html(&report, &location.display(), &clem_records::now_utc());
     std::fs::write(&a.out, html).with_context(|| format!("cannot write {}", a.out.display()))?;
     if let Some(csv) = &a.csv {
         std::fs::write(csv, report.csv())
@@ -365,7 +362,7 @@ pub fn prepare_recording(args: &SimArgs, scene_label: &str) -> Result<Option<Pat
         .then(|| std::env::temp_dir().join(format!("clem-{}-session.jsonl", std::process::id())));
     let _ = RECORDING.set(Recording {
         location,
-        started_at: clem_records::time::now_utc(),
+        started_at: clem_records::now_utc(),
         scene: scene_label.to_owned(),
         temp_log: temp_log.clone(),
     });

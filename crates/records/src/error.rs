@@ -1,11 +1,11 @@
-//! What can go wrong with a records database, by what the caller can do about it.
-
 use std::path::PathBuf;
 
 /// An error of the records database. Every message names the database (a PostgreSQL URL
 /// without its password) and what is wrong, on one line. Where a backend, the file system or
 /// the compressor failed, its error is kept as the [`source`](std::error::Error::source) (the
 /// message repeats its text).
+///
+/// What can go wrong with a records database, by what the caller can do about it.
 #[derive(Debug, thiserror::Error)]
 pub enum RecordsError {
     /// The location is neither a file path nor a `postgres://` URL, or no default folder

@@ -1,6 +1,3 @@
-//! The report as one self-contained HTML page: inline CSS, the plots as inline SVG (no
-//! scripts, no files beside it, nothing fetched).
-
 use crate::procedure::{Procedure, StoredProcedure};
 use crate::report::{BASELINE, Crossing, CusumSignal, GroupStats, Report};
 
@@ -319,6 +316,9 @@ fn trend(r: &Report) -> String {
 
 /// The report page. `source` names the database (shown in the header), `generated_at` the
 /// time it was made.
+///
+/// The report as one self-contained HTML page: inline CSS, the plots as inline SVG (no
+/// scripts, no files beside it, nothing fetched).
 pub fn report_html(r: &Report, source: &str, generated_at: &str) -> String {
     let colours: Vec<&str> = r
         .procedures
@@ -614,7 +614,11 @@ mod tests {
             log_bytes: None,
             log_path: None,
         };
-        let r = Report::new("<b>Ann</b> & co", vec![p], crate::CusumParams::default());
+        let r = Report::new(
+            "<b>Ann</b> & co",
+            vec![p],
+            crate::report::CusumParams::default(),
+        );
         let page = r.map(|r| report_html(&r, "x<y", "now")).unwrap_or_default();
         assert!(page.contains("Training record: &lt;b&gt;Ann&lt;/b&gt; &amp; co"));
         assert!(!page.contains("<b>Ann"));

@@ -3,11 +3,11 @@
 //! server, with the numbers a supervisor signs competence off on.
 //!
 //! - [`Location`]: where the records live (`--db FILE|URL`, `CLEM_DB`, the default file).
-//! - [`Records`]: open (create, migrate: [`schema`]), [`Records::record`] a [`Procedure`]
+//! - [`Records`]: open (create, migrate to [`LATEST_VERSION`]), [`Records::record`] a [`Procedure`]
 //!   (its session log compressed into the row), [`Records::list`] with a [`Filter`],
 //!   [`Records::learning_curve`], [`Records::log`].
 //! - [`report`]: learning curves, complication rates, the CUSUM of failures (Bolsin &
-//!   Colson 2000) and the trend against the first five procedures; [`html`] draws them as a
+//!   Colson 2000) and the trend against the first five procedures; [`report_html`] draws them as a
 //!   self-contained page with inline SVG.
 //!
 //! Guarantees: a procedure is one INSERT (all of it or nothing, whatever happens to the
@@ -21,7 +21,8 @@
 //! Two procedures of one trainee in a new SQLite file, read back as their learning curve:
 //!
 //! ```
-//! use clem_records::{CusumParams, Filter, Location, Procedure, Records, Report};
+//! use clem_records::{Filter, Location, Procedure, Records};
+//! use clem_records::report::{CusumParams, Report};
 //!
 //! # fn main() -> Result<(), Box<dyn std::error::Error>> {
 //! let dir = tempfile::tempdir()?;
@@ -73,17 +74,19 @@
 //! # }
 //! ```
 
-pub mod error;
-pub mod html;
-pub mod location;
-pub mod procedure;
+mod error;
+mod html;
+mod location;
+mod procedure;
 pub mod report;
-pub mod schema;
-pub mod store;
-pub mod time;
+mod schema;
+mod store;
+mod time;
 
-pub use error::RecordsError;
-pub use location::Location;
+pub use error::{Cause, RecordsError};
+pub use html::report_html;
+pub use location::{DEFAULT_FILE, ENV_DB, Location, default_path};
 pub use procedure::{Procedure, SessionLog, StoredProcedure};
-pub use report::{CusumParams, Report};
-pub use store::{Filter, Records};
+pub use schema::{APPLICATION_ID, LATEST_VERSION};
+pub use store::{BUSY_TIMEOUT, Filter, Records};
+pub use time::{now_utc, parse_since};

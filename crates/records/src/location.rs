@@ -1,5 +1,3 @@
-//! Where the records live: a SQLite file, or a PostgreSQL server for a skills lab.
-
 use crate::RecordsError;
 use std::path::{Path, PathBuf};
 
@@ -10,6 +8,8 @@ pub const ENV_DB: &str = "CLEM_DB";
 pub const DEFAULT_FILE: &str = "records.sqlite";
 
 /// A records database's location.
+///
+/// Where the records live: a SQLite file, or a PostgreSQL server for a skills lab.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Location {
     /// A SQLite file (created with its folder when missing).

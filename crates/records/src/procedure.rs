@@ -1,14 +1,14 @@
-//! One procedure as the records keep it: from its start to its outcome, its attempts being
-//! its needle passes.
-
 use serde::Serialize;
 
 /// A procedure to record (one row).
+///
+/// One procedure as the records keep it: from its start to its outcome, its attempts being
+/// its needle passes.
 #[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct Procedure {
     /// Who did it.
     pub trainee: String,
-    /// When it started, UTC ([`crate::time`]'s form).
+    /// When it started, UTC ([`crate::now_utc`]'s form).
     pub started_at: String,
     /// The scene: `builtin` or the scene folder.
     pub scene: String,

@@ -1,15 +1,15 @@
-//! The records schema and its versioned migrations, one text for both backends (the column
-//! types spelt per backend).
-//!
-//! The version applied is kept in the table `clem_schema` (one row per migration applied, with
-//! when), on both backends; SQLite files also carry it in `PRAGMA user_version` and carry
-//! [`APPLICATION_ID`] in `PRAGMA application_id`, so that a clem database is recognised from
-//! its header.
-
 /// SQLite's `application_id` of a clem records file: the bytes `"Clem"`.
 pub const APPLICATION_ID: i32 = 0x436C_656D;
 
 /// The schema version this build writes (the last migration).
+///
+/// The records schema and its versioned migrations, one text for both backends (the column
+/// types spelt per backend).
+///
+/// The version applied is kept in the table `clem_schema` (one row per migration applied, with
+/// when), on both backends; SQLite files also carry it in `PRAGMA user_version` and carry
+/// [`APPLICATION_ID`] in `PRAGMA application_id`, so that a clem database is recognised from
+/// its header.
 pub const LATEST_VERSION: i64 = 2;
 
 /// Which backend a statement is for.

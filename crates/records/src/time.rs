@@ -1,10 +1,10 @@
-//! Timestamps as the records store them: RFC 3339 in UTC with milliseconds
-//! (`2026-12-20T11:15:01.250Z`), which sort as text in time order on both backends.
-
 use crate::RecordsError;
 use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Now, as a record's timestamp.
+///
+/// Timestamps as the records store them: RFC 3339 in UTC with milliseconds
+/// (`2026-12-20T11:15:01.250Z`), which sort as text in time order on both backends.
 pub fn now_utc() -> String {
     let ms = SystemTime::now()
         .duration_since(UNIX_EPOCH)

@@ -1,11 +1,3 @@
-//! The records database over its two backends: a SQLite file (WAL, a busy timeout, checked
-//! read-only before anything is written) or a PostgreSQL server (the same schema and
-//! migrations, migrations under an advisory lock).
-//!
-//! [`Records`] builds the SQL from one definition of a procedure's row for both (`row`);
-//! each backend (`sqlite`, `postgres`) runs it on its connection and brings the schema up
-//! to date with the same steps (`migrate`); session logs are stored gzipped (`gzip`).
-
 mod gzip;
 mod migrate;
 mod postgres;
@@ -68,6 +60,14 @@ trait Backend: Send {
 }
 
 /// An open records database.
+///
+/// The records database over its two backends: a SQLite file (WAL, a busy timeout, checked
+/// read-only before anything is written) or a PostgreSQL server (the same schema and
+/// migrations, migrations under an advisory lock).
+///
+/// [`Records`] builds the SQL from one definition of a procedure's row for both (`row`);
+/// each backend (`sqlite`, `postgres`) runs it on its connection and brings the schema up
+/// to date with the same steps (`migrate`); session logs are stored gzipped (`gzip`).
 pub struct Records {
     backend: Box<dyn Backend>,
     location: Location,

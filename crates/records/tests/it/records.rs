@@ -4,11 +4,10 @@
 
 use crate::common;
 
-use clem_records::error::Cause;
+use clem_records::Cause;
 use clem_records::report::CusumSignal;
-use clem_records::{
-    CusumParams, Filter, Location, Procedure, Records, RecordsError, Report, SessionLog,
-};
+use clem_records::report::{CusumParams, Report};
+use clem_records::{Filter, Location, Procedure, Records, RecordsError, SessionLog};
 use common::{fresh_pg, fresh_sqlite, procedure};
 
 /// Runs `$body(&Location)` as one test on SQLite and one on PostgreSQL.
@@ -75,7 +74,7 @@ fn two_trainees_listed_apart_and_in_order(location: &Location) {
     let since = r
         .list(&Filter {
             trainee: Some("ann".to_owned()),
-            since: Some(clem_records::time::parse_since("2026-12-02").unwrap()),
+            since: Some(clem_records::parse_since("2026-12-02").unwrap()),
         })
         .unwrap();
     assert_eq!(since.len(), 2);
@@ -397,10 +396,7 @@ fn migrations_from_the_first_schema_version(location: &Location) {
     }
     insert_v1_row(location);
     let mut r = Records::open(location).unwrap();
-    assert_eq!(
-        r.schema_version().unwrap(),
-        clem_records::schema::LATEST_VERSION
-    );
+    assert_eq!(r.schema_version().unwrap(), clem_records::LATEST_VERSION);
     let mut p = procedure("eve", "2026-12-01T08:00:00.000Z", "success", 100.0);
     p.angle_to_skin_deg = Some(20.0);
     p.device_model = Some("touch".to_owned());
@@ -423,7 +419,7 @@ fn migrations_from_the_first_schema_version(location: &Location) {
     let mut again = Records::open(location).unwrap();
     assert_eq!(
         again.schema_version().unwrap(),
-        clem_records::schema::LATEST_VERSION
+        clem_records::LATEST_VERSION
     );
     assert_eq!(again.list(&Filter::default()).unwrap().len(), 2);
 }
@@ -724,7 +720,7 @@ fn a_procedure_from_a_run_summary_keeps_its_numbers() {
     });
     let p = Procedure {
         trainee: "kim".to_owned(),
-        started_at: clem_records::time::now_utc(),
+        started_at: clem_records::now_utc(),
         scene: "builtin".to_owned(),
         ..Procedure::from_summary(&summary)
     };

@@ -3,9 +3,10 @@
 //! by section (`tests/data/report_*.html`, clem's version written as `@VERSION@`).
 #![allow(clippy::unwrap_used)]
 
-use clem_records::html::report_html;
 use clem_records::report::Crossing;
-use clem_records::{CusumParams, Procedure, Report, StoredProcedure};
+use clem_records::report::{CusumParams, Report};
+use clem_records::report_html;
+use clem_records::{Procedure, StoredProcedure};
 
 /// `trainee`'s procedures with `outcomes` in order (ids from 1, a day apart, some with a
 /// time to flashback, two needle passes for a failure).

@@ -3,7 +3,7 @@
 // Each test file uses its own subset of these helpers.
 #![allow(dead_code)]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
@@ -74,4 +74,13 @@ pub fn wait_until_running(log: &Path) {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+}
+
+/// The path of the example script `name` (the checkout's `examples/`).
+pub fn example(name: &str) -> String {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../../examples")
+        .join(name)
+        .display()
+        .to_string()
 }

@@ -5,6 +5,7 @@
 
 use crate::common;
 use clem_records::{Location, Procedure, Records};
+use common::example;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -55,14 +56,6 @@ fn refused(r: &Run, needles: &[&str]) -> String {
         assert!(lines[0].contains(n), "'{}' lacks '{n}'", lines[0]);
     }
     lines[0].to_owned()
-}
-
-fn example(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name)
-        .display()
-        .to_string()
 }
 
 /// `clem sim --headless --fast` of `script` recorded for `trainee` in `db`.

@@ -4,16 +4,7 @@
 
 use crate::common;
 
-use common::{clem, fails, json};
-use std::path::PathBuf;
-
-fn example(name: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name)
-        .display()
-        .to_string()
-}
+use common::{clem, example, fails, json};
 
 #[test]
 fn example_scripts_give_their_outcomes_and_replay_exactly() {

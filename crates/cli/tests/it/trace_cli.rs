@@ -7,23 +7,15 @@ use crate::common;
 
 use clem_haptics::Capabilities;
 use clem_haptics::udp::{PosePacket, encode_pose_packet};
-use common::{clem, fails, json};
+use common::{clem, example, fails, json};
 use glam::{DQuat, DVec3};
 use std::io::{BufRead, BufReader};
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 const HEADER: &str = "time_s,tool,depth_mm,force_n,rendered_force_n,tissue,event";
-
-fn example(name: &str) -> String {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../../examples")
-        .join(name)
-        .display()
-        .to_string()
-}
 
 /// One trace row as text columns.
 struct Row {

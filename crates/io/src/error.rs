@@ -2,8 +2,13 @@
 
 use clem_geom::{GeomError, VolumeError};
 use clem_scene::SceneError;
+use std::error::Error as StdError;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
+
+/// The library error a message was made from, kept as the [`source`](StdError::source) of the
+/// [`IoError`] that quotes it.
+type Cause = Box<dyn StdError + Send + Sync + 'static>;
 
 /// Why a file could not be read or written.
 ///
@@ -36,8 +41,13 @@ pub enum IoError {
         path: PathBuf,
         /// The format it was read as, e.g. `"PLY"`.
         format: &'static str,
-        /// What is wrong, on one line (the parser's own reason where there is one).
+        /// What is wrong, on one line (the parser's own reason where there is one, quoted
+        /// from `source`).
         reason: String,
+        /// The parser's or the reader's error, where `reason` quotes one (the NIfTI header
+        /// parser's, a DICOM parser's, a CSV or STL reader's, an I/O error reading the data).
+        #[source]
+        source: Option<Cause>,
     },
     /// The file parsed, but the mesh it holds is not usable: no faces, a non-finite
     /// coordinate, a face naming a vertex that does not exist, or too many vertices.
@@ -130,8 +140,12 @@ pub enum IoError {
         path: PathBuf,
         /// The transfer syntax, by name and UID.
         syntax: String,
-        /// The decoder's reason.
+        /// The decoder's reason, on one line (quoted from `source` where there is one).
         reason: String,
+        /// The decoder's error; `None` for a syntax no decoder knows, or a decoder that
+        /// panicked (its message is `reason`).
+        #[source]
+        source: Option<Cause>,
     },
     /// A header declares a volume larger than the file can hold or than the reader accepts.
     /// Nothing was allocated for it.
@@ -271,8 +285,65 @@ impl IoError {
             path: path.to_path_buf(),
             format,
             reason: one_line(reason.as_ref()),
+            source: None,
         }
     }
+
+    /// A parse error caused by `source`: the reason is `context` and the messages of `source`
+    /// and of the errors under it (`"{context}: {chain}"`, see [`chain`]; the chain alone for
+    /// an empty `context`), squeezed onto one line of bounded length; `source` is kept as the
+    /// error's source.
+    pub(crate) fn parse_from(
+        path: &Path,
+        format: &'static str,
+        context: &str,
+        source: impl Into<Cause>,
+    ) -> Self {
+        let source = source.into();
+        Self::Parse {
+            path: path.to_path_buf(),
+            format,
+            reason: with_context(context, &*source),
+            source: Some(source),
+        }
+    }
+
+    /// A transfer syntax whose decoder failed with `source` (the reason is [`chain`]'s).
+    pub(crate) fn undecodable(path: &Path, syntax: &str, source: impl Into<Cause>) -> Self {
+        let source = source.into();
+        Self::UnsupportedTransferSyntax {
+            path: path.to_path_buf(),
+            syntax: syntax.to_owned(),
+            reason: chain(&*source),
+            source: Some(source),
+        }
+    }
+}
+
+/// `"{context}: {chain of e}"` (the chain alone for an empty `context`), on one bounded line.
+fn with_context(context: &str, e: &(dyn StdError + 'static)) -> String {
+    if context.is_empty() {
+        chain(e)
+    } else {
+        one_line(&format!("{context}: {}", chain(e)))
+    }
+}
+
+/// The messages of `e` and of the errors under it ([`StdError::source`]), joined by `": "`,
+/// each left out where the text so far already holds it (a message that quotes its source),
+/// squeezed onto one line of bounded length.
+pub(crate) fn chain(e: &(dyn StdError + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut source = e.source();
+    while let Some(s) = source {
+        let s_text = s.to_string();
+        if !text.contains(&s_text) {
+            text.push_str(": ");
+            text.push_str(&s_text);
+        }
+        source = s.source();
+    }
+    one_line(&text)
 }
 
 /// Longest reason kept in a message; parsers sometimes quote a whole (binary) line.

@@ -48,6 +48,7 @@ pub fn read_label_table(path: &Path) -> Result<BTreeMap<i64, String>, IoError> {
         path: path.to_path_buf(),
         format: "label table",
         reason: format!("line {line}: {reason}"),
+        source: None,
     };
     for_each_line(path, |n, line| {
         let line = line.trim();

@@ -4,6 +4,9 @@ use crate::IoError;
 use crate::file::open_regular;
 use std::path::Path;
 
+/// Format name used in error messages.
+const FORMAT: &str = "profile CSV";
+
 /// Reads a profile CSV: a header naming the columns `r_mm` and `displacement_mm` (in any
 /// order, other columns ignored), then one sample per row, in any order and of any sign.
 /// Returns `(r_mm, displacement_mm)` pairs in file order. Refuses a missing column, a value
@@ -11,7 +14,7 @@ use std::path::Path;
 /// than two samples.
 pub fn read_profile_csv(path: &Path) -> Result<Vec<(f64, f64)>, IoError> {
     let (file, len) = open_regular(path)?;
-    let bad = |reason: String| IoError::parse(path, "profile CSV", reason);
+    let bad = |reason: String| IoError::parse(path, FORMAT, reason);
     if len == 0 {
         return Err(bad(
             "the file is empty; expected a header r_mm,displacement_mm and one sample per row"
@@ -24,7 +27,7 @@ pub fn read_profile_csv(path: &Path) -> Result<Vec<(f64, f64)>, IoError> {
         .from_reader(file);
     let header = reader
         .headers()
-        .map_err(|e| bad(format!("cannot read the header: {e}")))?
+        .map_err(|e| IoError::parse_from(path, FORMAT, "cannot read the header", e))?
         .clone();
     let column = |name: &str| {
         header.iter().position(|h| h == name).ok_or_else(|| {
@@ -36,7 +39,7 @@ pub fn read_profile_csv(path: &Path) -> Result<Vec<(f64, f64)>, IoError> {
     let (ir, id) = (column("r_mm")?, column("displacement_mm")?);
     let mut samples = Vec::new();
     for record in reader.records() {
-        let record = record.map_err(|e| bad(e.to_string()))?;
+        let record = record.map_err(|e| IoError::parse_from(path, FORMAT, "", e))?;
         let line = record.position().map_or(0, |p| p.line());
         let number = |i: usize, name: &str| -> Result<f64, IoError> {
             let text = record.get(i).unwrap_or_default();
@@ -107,5 +110,17 @@ mod tests {
             assert!(!e.contains('\n'), "{e}");
         }
         assert!(read_profile_csv(&dir.path().join("missing.csv")).is_err());
+    }
+
+    #[test]
+    fn a_malformed_row_keeps_the_csv_readers_error_as_its_source() {
+        use std::error::Error;
+        let dir = tempfile::tempdir().unwrap();
+        let p = write(dir.path(), "short.csv", "r_mm,displacement_mm\n0,1\n1\n");
+        let e = read_profile_csv(&p).unwrap_err();
+        assert!(matches!(e, IoError::Parse { .. }), "{e}");
+        let source = e.source().expect("the CSV reader's error");
+        assert!(source.downcast_ref::<csv::Error>().is_some(), "{source:?}");
+        assert!(e.to_string().contains(&source.to_string()), "{e}");
     }
 }

@@ -16,7 +16,7 @@ use clem_geom::{DMat3, DVec3, Volume};
 use flate2::read::MultiGzDecoder;
 use nifti::{Endianness, NiftiHeader, NiftiType};
 use std::fs::File;
-use std::io::{BufReader, Read};
+use std::io::{BufRead, BufReader, Read};
 use std::path::Path;
 
 /// Format name used in error messages.
@@ -33,25 +33,58 @@ const FORMAT: &str = "NIfTI";
 /// beyond `f32` after scaling), and a degenerate affine.
 pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
     let path = path.as_ref();
+    let (mut reader, stored) = open(path)?;
+    let header = read_header(path, &mut reader)?;
+    let dims = volume_dims(path, &header)?;
+    let (datatype, bytes_per_voxel) = scalar_type(path, &header)?;
+    let voxels = checked_voxels(path, dims)?;
+    let layout = data_layout(path, &header, voxels * bytes_per_voxel, stored)?;
+    let raw = read_voxel_bytes(path, &mut reader, layout)?;
+    let data = convert(
+        &raw,
+        datatype,
+        header.endianness,
+        header.scl_slope,
+        header.scl_inter,
+    );
+    drop(raw);
+    check_finite(path, &header, &data)?;
+    into_volume(path, &header, dims, data)
+}
+
+/// How the file is stored: its size and whether it is gzip-compressed.
+#[derive(Debug, Clone, Copy)]
+struct Stored {
+    file_len: u64,
+    gz: bool,
+}
+
+/// Where the voxel data lies: `data_bytes` from `vox_offset` of the (inflated) stream.
+#[derive(Debug, Clone, Copy)]
+struct DataLayout {
+    vox_offset: u64,
+    data_bytes: u64,
+}
+
+/// Opens the file as a stream of NIfTI bytes (gzip detected by its magic and inflated).
+fn open(path: &Path) -> Result<(Box<dyn Read>, Stored), IoError> {
     let file = File::open(path).map_err(|e| IoError::read(path, e))?;
     let file_len = file.metadata().map_err(|e| IoError::read(path, e))?.len();
     let mut buf = BufReader::new(file);
-    let mut magic = [0u8; 2];
-    let gz = {
-        use std::io::BufRead;
-        let head = buf.fill_buf().map_err(|e| IoError::read(path, e))?;
-        if head.len() >= 2 {
-            magic.copy_from_slice(&head[..2]);
-        }
-        magic == [0x1f, 0x8b]
-    };
-    let mut reader: Box<dyn Read> = if gz {
+    let head = buf.fill_buf().map_err(|e| IoError::read(path, e))?;
+    let gz = head.starts_with(&[0x1f, 0x8b]);
+    let reader: Box<dyn Read> = if gz {
         Box::new(MultiGzDecoder::new(buf))
     } else {
         Box::new(buf)
     };
-    let header = NiftiHeader::from_reader(&mut reader)
-        .map_err(|e| IoError::parse(path, FORMAT, format!("bad header: {e}")))?;
+    Ok((reader, Stored { file_len, gz }))
+}
+
+/// The 348-byte header; refuses the header of a `.hdr`/`.img` pair.
+fn read_header(path: &Path, reader: &mut dyn Read) -> Result<NiftiHeader, IoError> {
+    let header = NiftiHeader::from_reader(reader)
+        .map_err(|e| IoError::parse_from(path, FORMAT, "bad header", e))?;
     if &header.magic == nifti::header::MAGIC_CODE_NI1 {
         return Err(IoError::parse(
             path,
@@ -59,10 +92,14 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
             "this is the header of a .hdr/.img pair; only single-file .nii/.nii.gz is read",
         ));
     }
-    let dims = volume_dims(path, &header)?;
+    Ok(header)
+}
+
+/// The data type and its bytes per voxel; refuses the types that are not one scalar.
+fn scalar_type(path: &Path, header: &NiftiHeader) -> Result<(NiftiType, u64), IoError> {
     let datatype = header
         .data_type()
-        .map_err(|e| IoError::parse(path, FORMAT, format!("bad datatype: {e}")))?;
+        .map_err(|e| IoError::parse_from(path, FORMAT, "bad datatype", e))?;
     let bytes_per_voxel = match datatype {
         NiftiType::Uint8 | NiftiType::Int8 => 1,
         NiftiType::Int16 | NiftiType::Uint16 => 2,
@@ -76,8 +113,11 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
             ));
         }
     };
+    Ok((datatype, bytes_per_voxel))
+}
 
-    // Size checks before any allocation.
+/// The number of voxels; refuses more than [`MAX_VOXELS`].
+fn checked_voxels(path: &Path, dims: [usize; 3]) -> Result<u64, IoError> {
     let voxels = dims[0] as u64 * dims[1] as u64 * dims[2] as u64;
     if voxels > MAX_VOXELS as u64 {
         return Err(IoError::TooLarge {
@@ -88,7 +128,17 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
             ),
         });
     }
-    let data_bytes = voxels * bytes_per_voxel;
+    Ok(voxels)
+}
+
+/// Checks `vox_offset` and that `data_bytes` of voxel data fit in the file (a gzip file in
+/// what it can inflate to), before anything is allocated for them.
+fn data_layout(
+    path: &Path,
+    header: &NiftiHeader,
+    data_bytes: u64,
+    stored: Stored,
+) -> Result<DataLayout, IoError> {
     let vox_offset = header.vox_offset;
     if !(348.0..1.0e9).contains(&vox_offset) {
         return Err(IoError::parse(
@@ -99,6 +149,7 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
     }
     // `vox_offset` is finite, ≥ 348 and < 1e9 (checked above), so the cast is exact enough.
     let vox_offset = vox_offset as u64;
+    let Stored { file_len, gz } = stored;
     let available = if gz {
         file_len.saturating_mul(crate::volume::MAX_DEFLATE_RATIO)
     } else {
@@ -122,11 +173,25 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
             )
         });
     }
+    Ok(DataLayout {
+        vox_offset,
+        data_bytes,
+    })
+}
 
-    // Skip the extensions, then read exactly the voxel data.
+/// Skips the extensions after the header, then reads exactly the voxel data.
+fn read_voxel_bytes(
+    path: &Path,
+    reader: &mut dyn Read,
+    layout: DataLayout,
+) -> Result<Vec<u8>, IoError> {
+    let DataLayout {
+        vox_offset,
+        data_bytes,
+    } = layout;
     let skip = vox_offset - 348;
-    let skipped = std::io::copy(&mut (&mut reader).take(skip), &mut std::io::sink())
-        .map_err(|e| IoError::parse(path, FORMAT, format!("cannot read the extensions: {e}")))?;
+    let skipped = std::io::copy(&mut (&mut *reader).take(skip), &mut std::io::sink())
+        .map_err(|e| IoError::parse_from(path, FORMAT, "cannot read the extensions", e))?;
     if skipped != skip {
         return Err(IoError::parse(
             path,
@@ -144,10 +209,10 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
         path: path.to_path_buf(),
         reason: format!("cannot allocate {want} bytes of voxel data"),
     })?;
-    let got = (&mut reader)
+    let got = (&mut *reader)
         .take(data_bytes)
         .read_to_end(&mut raw)
-        .map_err(|e| IoError::parse(path, FORMAT, format!("cannot read the voxel data: {e}")))?;
+        .map_err(|e| IoError::parse_from(path, FORMAT, "cannot read the voxel data", e))?;
     if got != want {
         return Err(IoError::parse(
             path,
@@ -155,18 +220,13 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
             format!("truncated: the voxel data holds {got} of {want} bytes"),
         ));
     }
+    Ok(raw)
+}
 
-    let data = convert(
-        &raw,
-        datatype,
-        header.endianness,
-        header.scl_slope,
-        header.scl_inter,
-    );
-    drop(raw);
-    // NaN or infinite samples (float data, or a scaling beyond f32) are no CT values.
-    if let Some(i) = data.iter().position(|v| !v.is_finite()) {
-        return Err(IoError::parse(
+/// Refuses NaN or infinite samples (float data, or a scaling beyond `f32`): no CT values.
+fn check_finite(path: &Path, header: &NiftiHeader, data: &[f32]) -> Result<(), IoError> {
+    match data.iter().position(|v| !v.is_finite()) {
+        Some(i) => Err(IoError::parse(
             path,
             FORMAT,
             format!(
@@ -175,9 +235,19 @@ pub fn read_nifti(path: impl AsRef<Path>) -> Result<Volume<f32>, IoError> {
                 number_text(header.scl_slope),
                 number_text(header.scl_inter)
             ),
-        ));
+        )),
+        None => Ok(()),
     }
-    let (origin, axes) = placement(path, &header)?;
+}
+
+/// The samples placed in patient LPS mm (see the module docs).
+fn into_volume(
+    path: &Path,
+    header: &NiftiHeader,
+    dims: [usize; 3],
+    data: Vec<f32>,
+) -> Result<Volume<f32>, IoError> {
+    let (origin, axes) = placement(path, header)?;
     let spacing = [axes[0].length(), axes[1].length(), axes[2].length()];
     if !spacing.iter().all(|s| s.is_finite() && *s > 0.0) {
         return Err(IoError::parse(
@@ -458,6 +528,29 @@ mod tests {
         assert!((d.y_axis - DVec3::NEG_X).length() < 1e-6, "{d:?}");
         assert_eq!(v.origin_mm(), DVec3::new(-1.0, -2.0, 3.0));
         assert_eq!(v.spacing_mm(), [2.0, 3.0, 4.0]);
+    }
+
+    #[test]
+    fn a_bad_header_keeps_the_parsers_error_as_its_source() {
+        use std::error::Error;
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("short.nii");
+        std::fs::write(&p, &header([1, 1, 1], 4, 16)[..100]).unwrap();
+        let e = read_nifti(&p).unwrap_err();
+        let msg = e.to_string();
+        assert!(
+            msg.starts_with(&format!(
+                "{} is not a valid NIfTI file: bad header: ",
+                p.display()
+            )),
+            "{msg}"
+        );
+        let source = e.source().expect("the header parser's error");
+        assert!(
+            source.downcast_ref::<nifti::NiftiError>().is_some(),
+            "{source:?}"
+        );
+        assert!(msg.contains(&source.to_string()), "{msg}");
     }
 
     #[test]

@@ -31,6 +31,7 @@ use dicom_transfer_syntax_registry::{TransferSyntaxIndex, TransferSyntaxRegistry
 use flate2::read::DeflateDecoder;
 use std::fs::File;
 use std::io::{self, BufReader, Read, Seek, SeekFrom};
+use std::ops::ControlFlow;
 use std::path::Path;
 
 /// The deepest nesting of sequences accepted. Real files nest a few levels (structured
@@ -334,28 +335,50 @@ pub(super) fn check_structure(path: &Path, until_pixel_data: bool) -> Result<(),
     }
 }
 
+/// How the walk ends: `Ok(())` where the file passes (or the parser refuses it anyway, in
+/// its own words), the refusal otherwise.
+type Outcome = Result<(), IoError>;
+
 /// The walk; an I/O error (a file cut inside a header) ends it, for the parser to report.
-fn walk(w: &mut Walker, until_pixel_data: bool) -> io::Result<Result<(), IoError>> {
-    // The file meta group: Explicit VR Little Endian, (0002,0000) first, then elements until
-    // the group length is read.
-    let Some(first) = w.element_header()? else {
+fn walk(w: &mut Walker, until_pixel_data: bool) -> io::Result<Outcome> {
+    let syntax = match meta_group(w)? {
+        ControlFlow::Continue(syntax) => syntax,
+        ControlFlow::Break(outcome) => return Ok(outcome),
+    };
+    if !enter_data_set(w, &syntax) {
         return Ok(Ok(()));
+    }
+    // The parser's token loop (`DataSetReader::next`), values skipped.
+    let mut tokens = Tokens::default();
+    loop {
+        if let ControlFlow::Break(outcome) = tokens.step(w, until_pixel_data)? {
+            return Ok(outcome);
+        }
+    }
+}
+
+/// The file meta group: Explicit VR Little Endian, (0002,0000) first, then elements until
+/// the group length is read. Continues with the transfer syntax's UID (empty when the group
+/// names none).
+fn meta_group(w: &mut Walker) -> io::Result<ControlFlow<Outcome, String>> {
+    let Some(first) = w.element_header()? else {
+        return Ok(ControlFlow::Break(Ok(())));
     };
     if first.tag != (0x0002, 0x0000) || first.len != 4 {
-        return Ok(Ok(()));
+        return Ok(ControlFlow::Break(Ok(())));
     }
     let group_length = u64::from(w.len32()?);
     let meta_start = w.consumed;
     let mut syntax = String::new();
     while w.consumed - meta_start < group_length {
         let Some(h) = w.element_header()? else {
-            return Ok(Ok(()));
+            return Ok(ControlFlow::Break(Ok(())));
         };
         if h.len == UNDEFINED {
-            return Ok(Ok(()));
+            return Ok(ControlFlow::Break(Ok(())));
         }
         if let Err(refused) = w.check_fits(h.tag, h.len) {
-            return Ok(Err(refused));
+            return Ok(ControlFlow::Break(Err(refused)));
         }
         if h.tag == (0x0002, 0x0010) {
             let mut uid = vec![0u8; h.len as usize];
@@ -367,19 +390,23 @@ fn walk(w: &mut Walker, until_pixel_data: bool) -> io::Result<Result<(), IoError
             w.skip(h.len, h.len)?;
         }
     }
+    Ok(ControlFlow::Continue(syntax))
+}
 
-    // The data set, in its transfer syntax; one the parser cannot read it refuses itself.
-    let Some(ts) = TransferSyntaxRegistry.get(&syntax) else {
-        return Ok(Ok(()));
+/// Switches the walker to the data set in transfer syntax `syntax` (its byte order and VR
+/// encoding; the inflated bytes of a deflated syntax, which deflate bounds); `false` for a
+/// syntax the parser cannot read, which it refuses itself.
+fn enter_data_set(w: &mut Walker, syntax: &str) -> bool {
+    let Some(ts) = TransferSyntaxRegistry.get(syntax) else {
+        return false;
     };
     if !ts.can_decode_dataset() {
-        return Ok(Ok(()));
+        return false;
     }
     w.explicit = syntax != IMPLICIT_VR_LITTLE_ENDIAN;
     w.big_endian = syntax == EXPLICIT_VR_BIG_ENDIAN;
     let rest = w.limit.saturating_sub(w.consumed);
     if !ts.is_codec_free() && !ts.is_encapsulated_pixel_data() {
-        // A deflated data set: walk the inflated bytes, which deflate bounds.
         if let Source::File(file) = std::mem::replace(&mut w.from, Source::Empty) {
             w.from = Source::Inflated(Box::new(DeflateDecoder::new(file)));
         }
@@ -389,168 +416,215 @@ fn walk(w: &mut Walker, until_pixel_data: bool) -> io::Result<Result<(), IoError
     }
     w.consumed = 0;
     w.position = 0;
+    true
+}
 
-    // The parser's token loop (`DataSetReader::next`), values skipped.
-    let mut open: Vec<Open> = Vec::new();
-    let mut in_sequence = false;
-    let mut check_ends = false;
-    // The first item of encapsulated pixel data is next; then, whether it is an offset table.
-    let mut first_pixel_item = false;
-    let mut offset_table_next = false;
-    loop {
-        if check_ends {
-            // Close what ends here by its defined length, one level at a time.
-            if let Some(Open {
-                item,
-                end: Some(end),
-                ..
-            }) = open.last()
-            {
-                if *end == w.position {
-                    in_sequence = *item;
-                    open.pop();
-                    continue;
-                }
-                if *end < w.position {
-                    return Ok(Ok(())); // the parser refuses the inconsistency
-                }
-            }
-            check_ends = false;
+/// Where a value of `len` bytes starting at parser position `at` ends; `None` when the
+/// length is undefined.
+fn defined_end(len: u32, at: u64) -> Option<u64> {
+    (len != UNDEFINED).then(|| at + u64::from(len))
+}
+
+/// The parser's state between tokens.
+#[derive(Default)]
+struct Tokens {
+    /// The open sequences and items, outermost first.
+    open: Vec<Open>,
+    /// Whether the next header is an item's or a delimiter's (inside a sequence).
+    in_sequence: bool,
+    /// Whether what is open may end here by its defined length.
+    check_ends: bool,
+    /// Whether the first item of encapsulated pixel data is next.
+    first_pixel_item: bool,
+    /// Whether the next pixel data item is the offset table.
+    offset_table_next: bool,
+}
+
+impl Tokens {
+    /// Reads one token; breaks with the walk's outcome where it ends.
+    fn step(&mut self, w: &mut Walker, until_pixel_data: bool) -> io::Result<ControlFlow<Outcome>> {
+        if let ControlFlow::Break(outcome) = self.close_ended(w.position) {
+            return Ok(ControlFlow::Break(outcome));
         }
-        let defined = |len: u32, at: u64| (len != UNDEFINED).then(|| at + u64::from(len));
-        let pixel_item = open.last().is_some_and(|o| o.item && o.pixel_data);
-        if in_sequence {
-            let Some((tag, len)) = w.item_header()? else {
-                return Ok(Ok(()));
-            };
-            if std::mem::take(&mut first_pixel_item) {
-                if tag == ITEM_END {
-                    return Ok(Ok(())); // the parser refuses it here
-                }
-                offset_table_next = tag == ITEM && len > 0;
-            }
-            match tag {
-                ITEM => {
-                    in_sequence = false;
-                    let pixel_data = open.last().is_some_and(|o| o.pixel_data);
-                    open.push(Open {
-                        item: true,
-                        pixel_data,
-                        len,
-                        end: defined(len, w.position),
-                    });
-                    check_ends = len == 0;
-                }
-                ITEM_END => {
-                    open.pop();
-                    in_sequence = true;
-                    check_ends = true;
-                }
-                SEQUENCE_END => {
-                    open.pop();
-                    in_sequence = false;
-                    check_ends = true;
-                }
-                _ => return Ok(Ok(())), // the parser refuses a stray tag here
-            }
+        let pixel_item = self.open.last().is_some_and(|o| o.item && o.pixel_data);
+        let flow = if self.in_sequence {
+            self.item_token(w)?
         } else if pixel_item {
-            // The offset table (read as whole `u32`s) or a fragment, of the item's length;
-            // the parser refuses an undefined one.
-            let len = match open.last() {
-                Some(o) if o.len != UNDEFINED => o.len,
-                _ => return Ok(Ok(())),
-            };
-            if let Err(refused) = w.check_fits(PIXEL_DATA, len) {
-                return Ok(Err(refused));
-            }
-            if std::mem::take(&mut offset_table_next) {
-                w.skip(len - len % 4, len - len % 4)?;
-            } else {
-                w.skip(len, len)?;
-            }
-            check_ends = true;
+            self.pixel_fragment(w)?
         } else {
-            let Some(h) = w.element_header()? else {
-                return Ok(Ok(()));
-            };
-            // The header scan reads up to PixelData: the parser stops at the first top-level
-            // element, sequence or pixel data whose tag is not below it.
-            let ignored = h.tag == ITEM_END && open.is_empty();
-            if until_pixel_data && open.is_empty() && !ignored && h.tag >= PIXEL_DATA {
-                return Ok(Ok(()));
-            }
-            match h {
-                Header {
-                    vr: VR::SQ, len, ..
-                } => {
-                    in_sequence = true;
-                    open.push(Open {
-                        item: false,
-                        pixel_data: false,
-                        len,
-                        end: defined(len, w.position),
-                    });
-                    check_ends = len == 0;
-                }
-                Header { tag: ITEM_END, .. } if open.is_empty() => {}
-                Header { tag: ITEM_END, .. } => {
-                    in_sequence = true;
-                    open.pop();
-                    check_ends = true;
-                }
-                Header {
-                    tag: PIXEL_DATA,
-                    len: UNDEFINED,
-                    ..
-                } => {
-                    in_sequence = true;
-                    first_pixel_item = true;
-                    open.push(Open {
-                        item: false,
-                        pixel_data: true,
-                        len: UNDEFINED,
-                        end: None,
-                    });
-                }
-                Header { len: UNDEFINED, .. } => {
-                    in_sequence = true;
-                    open.push(Open {
-                        item: false,
-                        pixel_data: false,
-                        len: UNDEFINED,
-                        end: None,
-                    });
-                }
-                Header { tag, vr, len } => {
-                    if let Err(refused) = w.check_fits(tag, len) {
-                        return Ok(Err(refused));
-                    }
-                    let consume = len - len % value_unit(vr);
-                    if tag == (0x0028, 0x0103) && matches!(vr, VR::US | VR::OW) && len > 0 {
-                        // PixelRepresentation: the parser remembers its first value.
-                        w.signed_pixel_data = None;
-                        if consume >= 2 {
-                            let mut first = [0u8; 2];
-                            w.read_all(&mut first)?;
-                            w.position -= 2;
-                            w.signed_pixel_data = Some(w.u16(first) != 0);
-                            w.skip(consume - 2, len)?;
-                        } else {
-                            w.skip(consume, len)?;
-                        }
-                    } else {
-                        w.skip(consume, len)?;
-                    }
-                    check_ends = true;
-                }
-            }
+            self.element_token(w, until_pixel_data)?
+        };
+        if flow.is_break() {
+            return Ok(flow);
         }
-        if open.len() > 2 * MAX_DEPTH {
-            return Ok(Err(IoError::parse(
+        if self.open.len() > 2 * MAX_DEPTH {
+            return Ok(ControlFlow::Break(Err(IoError::parse(
                 w.path,
                 FORMAT,
                 format!("sequences are nested more than {MAX_DEPTH} deep; not read"),
-            )));
+            ))));
+        }
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// Closes what ends at parser position `position` by its defined length, one level at a
+    /// time.
+    fn close_ended(&mut self, position: u64) -> ControlFlow<Outcome> {
+        while self.check_ends {
+            match self.open.last() {
+                Some(&Open {
+                    item,
+                    end: Some(end),
+                    ..
+                }) if end == position => {
+                    self.in_sequence = item;
+                    self.open.pop();
+                }
+                // The parser refuses the inconsistency.
+                Some(&Open { end: Some(end), .. }) if end < position => {
+                    return ControlFlow::Break(Ok(()));
+                }
+                _ => self.check_ends = false,
+            }
+        }
+        ControlFlow::Continue(())
+    }
+
+    /// An item or a delimiter inside a sequence.
+    fn item_token(&mut self, w: &mut Walker) -> io::Result<ControlFlow<Outcome>> {
+        let Some((tag, len)) = w.item_header()? else {
+            return Ok(ControlFlow::Break(Ok(())));
+        };
+        if std::mem::take(&mut self.first_pixel_item) {
+            if tag == ITEM_END {
+                return Ok(ControlFlow::Break(Ok(()))); // the parser refuses it here
+            }
+            self.offset_table_next = tag == ITEM && len > 0;
+        }
+        match tag {
+            ITEM => {
+                self.in_sequence = false;
+                let pixel_data = self.open.last().is_some_and(|o| o.pixel_data);
+                self.open.push(Open {
+                    item: true,
+                    pixel_data,
+                    len,
+                    end: defined_end(len, w.position),
+                });
+                self.check_ends = len == 0;
+            }
+            ITEM_END => {
+                self.open.pop();
+                self.in_sequence = true;
+                self.check_ends = true;
+            }
+            SEQUENCE_END => {
+                self.open.pop();
+                self.in_sequence = false;
+                self.check_ends = true;
+            }
+            _ => return Ok(ControlFlow::Break(Ok(()))), // the parser refuses a stray tag here
+        }
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// The value of an encapsulated pixel data item: the offset table (read as whole `u32`s)
+    /// or a fragment, of the item's length; the parser refuses an undefined one.
+    fn pixel_fragment(&mut self, w: &mut Walker) -> io::Result<ControlFlow<Outcome>> {
+        let len = match self.open.last() {
+            Some(o) if o.len != UNDEFINED => o.len,
+            _ => return Ok(ControlFlow::Break(Ok(()))),
+        };
+        if let Err(refused) = w.check_fits(PIXEL_DATA, len) {
+            return Ok(ControlFlow::Break(Err(refused)));
+        }
+        if std::mem::take(&mut self.offset_table_next) {
+            w.skip(len - len % 4, len - len % 4)?;
+        } else {
+            w.skip(len, len)?;
+        }
+        self.check_ends = true;
+        Ok(ControlFlow::Continue(()))
+    }
+
+    /// An element outside a sequence's item list: a sequence, pixel data or any element of
+    /// undefined length opens, a delimiter closes, any other value is skipped.
+    fn element_token(
+        &mut self,
+        w: &mut Walker,
+        until_pixel_data: bool,
+    ) -> io::Result<ControlFlow<Outcome>> {
+        let Some(h) = w.element_header()? else {
+            return Ok(ControlFlow::Break(Ok(())));
+        };
+        // The header scan reads up to PixelData: the parser stops at the first top-level
+        // element, sequence or pixel data whose tag is not below it.
+        let ignored = h.tag == ITEM_END && self.open.is_empty();
+        if until_pixel_data && self.open.is_empty() && !ignored && h.tag >= PIXEL_DATA {
+            return Ok(ControlFlow::Break(Ok(())));
+        }
+        match h {
+            Header {
+                vr: VR::SQ, len, ..
+            } => {
+                self.in_sequence = true;
+                self.open.push(Open {
+                    item: false,
+                    pixel_data: false,
+                    len,
+                    end: defined_end(len, w.position),
+                });
+                self.check_ends = len == 0;
+            }
+            Header { tag: ITEM_END, .. } if self.open.is_empty() => {}
+            Header { tag: ITEM_END, .. } => {
+                self.in_sequence = true;
+                self.open.pop();
+                self.check_ends = true;
+            }
+            Header {
+                tag,
+                len: UNDEFINED,
+                ..
+            } => {
+                self.in_sequence = true;
+                let pixel_data = tag == PIXEL_DATA;
+                if pixel_data {
+                    self.first_pixel_item = true;
+                }
+                self.open.push(Open {
+                    item: false,
+                    pixel_data,
+                    len: UNDEFINED,
+                    end: None,
+                });
+            }
+            Header { tag, vr, len } => {
+                if let Err(refused) = w.check_fits(tag, len) {
+                    return Ok(ControlFlow::Break(Err(refused)));
+                }
+                skip_value(w, tag, vr, len)?;
+                self.check_ends = true;
+            }
+        }
+        Ok(ControlFlow::Continue(()))
+    }
+}
+
+/// Skips a value of `len` bytes (that fits in the stream) as the parser reads it: in whole
+/// numbers of its VR's unit, remembering a PixelRepresentation's first value.
+fn skip_value(w: &mut Walker, tag: (u16, u16), vr: VR, len: u32) -> io::Result<()> {
+    let consume = len - len % value_unit(vr);
+    if tag == (0x0028, 0x0103) && matches!(vr, VR::US | VR::OW) && len > 0 {
+        // PixelRepresentation: the parser remembers its first value.
+        w.signed_pixel_data = None;
+        if consume >= 2 {
+            let mut first = [0u8; 2];
+            w.read_all(&mut first)?;
+            w.position -= 2;
+            w.signed_pixel_data = Some(w.u16(first) != 0);
+            return w.skip(consume - 2, len);
         }
     }
+    w.skip(consume, len)
 }

@@ -1,7 +1,7 @@
 //! The tags one slice needs, read before its pixels: series, placement, size, and how the pixel
 //! data is stored.
 
-use super::{FORMAT, chain};
+use super::FORMAT;
 use crate::IoError;
 use clem_geom::DVec3;
 use dicom_dictionary_std::tags;
@@ -49,7 +49,7 @@ pub(super) fn read_header(path: &Path) -> Result<SliceHeader, IoError> {
     let obj = OpenFileOptions::new()
         .read_until(tags::PIXEL_DATA)
         .open_file(path)
-        .map_err(|e| IoError::parse(path, FORMAT, chain(&e)))?;
+        .map_err(|e| IoError::parse_from(path, FORMAT, "", e))?;
     let file_len = std::fs::metadata(path)
         .map_err(|e| IoError::read(path, e))?
         .len();

@@ -41,7 +41,6 @@ mod resample;
 mod scan;
 
 use crate::IoError;
-use crate::error::one_line;
 use clem_geom::Volume;
 use std::path::{Path, PathBuf};
 
@@ -124,19 +123,4 @@ pub fn read_dicom_series(
     }
     let images = pixels::read_series(folder, &slices)?;
     assemble::assemble(folder, uid, slices, images, warnings)
-}
-
-/// The error chain of a library error on one line.
-fn chain(e: &dyn std::error::Error) -> String {
-    let mut text = e.to_string();
-    let mut source = e.source();
-    while let Some(s) = source {
-        let s_text = s.to_string();
-        if !text.contains(&s_text) {
-            text.push_str(": ");
-            text.push_str(&s_text);
-        }
-        source = s.source();
-    }
-    one_line(&text)
 }

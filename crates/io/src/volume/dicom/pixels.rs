@@ -1,9 +1,9 @@
 //! Decoding the pixel data of a series' slices into Hounsfield units (`stored · RescaleSlope +
 //! RescaleIntercept`), with the size checks made before any pixel is read.
 
+use super::FORMAT;
 use super::check::check_structure;
 use super::header::{SliceHeader, number, transfer_syntax};
-use super::{FORMAT, chain};
 use crate::IoError;
 use crate::error::{number_text, one_line};
 use crate::volume::MAX_VOXELS;
@@ -85,7 +85,7 @@ fn read_pixels(path: &Path) -> Result<Vec<f32>, IoError> {
     check_structure(path, false)?;
     let obj = OpenFileOptions::new()
         .open_file(path)
-        .map_err(|e| IoError::parse(path, FORMAT, chain(&e)))?;
+        .map_err(|e| IoError::parse_from(path, FORMAT, "", e))?;
     let ts_uid = transfer_syntax(&obj).to_string();
     let syntax = match TransferSyntaxRegistry.get(&ts_uid) {
         Some(ts) => format!("{} ({ts_uid})", ts.name()),
@@ -94,6 +94,7 @@ fn read_pixels(path: &Path) -> Result<Vec<f32>, IoError> {
                 path: path.to_path_buf(),
                 syntax: ts_uid,
                 reason: "unknown transfer syntax".to_string(),
+                source: None,
             });
         }
     };
@@ -107,20 +108,21 @@ fn read_pixels(path: &Path) -> Result<Vec<f32>, IoError> {
     if ts_uid == uids::RLE_LOSSLESS {
         check_rle_fragments(path, pixel_data.value().fragments().unwrap_or_default())?;
     }
-    let unsupported = |reason: String| IoError::UnsupportedTransferSyntax {
+    let panicked = |panic: String| IoError::UnsupportedTransferSyntax {
         path: path.to_path_buf(),
         syntax: syntax.clone(),
-        reason,
+        reason: format!("the decoder failed on this data: {panic}"),
+        source: None,
     };
     let decoded = without_panics(|| obj.decode_pixel_data())
-        .map_err(|panic| unsupported(format!("the decoder failed on this data: {panic}")))?
-        .map_err(|e| unsupported(chain(&e)))?;
+        .map_err(panicked)?
+        .map_err(|e| IoError::undecodable(path, &syntax, e))?;
     check_single_sample_frame(path, &decoded)?;
     let expected = decoded.rows() as usize * decoded.columns() as usize;
     let options = ConvertOptions::new().with_modality_lut(ModalityLutOption::None);
     let raw: Vec<f32> = without_panics(|| decoded.to_vec_with_options(&options))
-        .map_err(|panic| unsupported(format!("the decoder failed on this data: {panic}")))?
-        .map_err(|e| IoError::parse(path, FORMAT, format!("pixel data: {}", chain(&e))))?;
+        .map_err(panicked)?
+        .map_err(|e| IoError::parse_from(path, FORMAT, "pixel data", e))?;
     if raw.len() != expected {
         return Err(IoError::parse(
             path,

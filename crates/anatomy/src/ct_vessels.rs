@@ -74,8 +74,9 @@
 //! POPI, arms raised, 3.0 mm at the least).
 
 use crate::patient::{Side, tube_distance};
-use crate::segment::{SurfaceOptions, bone_mask, lung_mask, open_largest, voxels_in};
-use crate::{AnatomyError, SceneOptions, body_mask};
+use crate::scene_build::ct_body;
+use crate::segment::{SurfaceOptions, bone_mask, lung_mask, voxels_in};
+use crate::{AnatomyError, SceneOptions};
 use clem_geom::{DVec3, TriMesh, Volume};
 use clem_scene::landmark;
 use clem_scene::{Tissue, TissueRole};
@@ -208,6 +209,9 @@ impl CtVessels {
         ])
     }
 }
+
+/// A tube's axis knots and radii, mm, medial to lateral.
+type Knots = Vec<(DVec3, f64)>;
 
 /// The masks a CT's vessels are placed against, on the CT's grid.
 struct Masks {
@@ -527,275 +531,64 @@ pub fn ct_vessels(
     side: Side,
     progress: &mut dyn FnMut(&str),
 ) -> Result<CtVessels, AnatomyError> {
-    let not_found = |what: String| AnatomyError::BadOption(what);
     progress("vessels: body, bone and lung masks");
-    let mut body = body_mask(ct, options.skin_hu);
-    let min_spacing = ct.spacing_mm().into_iter().fold(f64::INFINITY, f64::min);
-    let radius = (options.opening_mm / min_spacing).round() as usize;
-    if radius > 0 {
-        body = open_largest(&body, radius);
-    }
-    let min_voxels = voxels_in(&body, options.min_component_mm3);
-    let (bone, _) = bone_mask(
-        ct,
-        &body,
-        options.bone_hu,
-        options.bone_seed_hu,
-        min_voxels,
-        None,
-    );
-    let (lung, _) = lung_mask(ct, &body, options.lung_hu, min_voxels);
-    let mut blocked = bone.clone();
-    blocked
-        .data_mut()
-        .par_iter_mut()
-        .zip(lung.data().par_iter().zip(body.data().par_iter()))
-        .for_each(|(b, (&l, &inside))| *b = *b || l || !inside);
-    let masks = Masks {
-        body,
-        bone,
-        lung,
-        blocked,
-    };
-    let frame = frame(&masks.body).map_err(not_found)?;
-    let sign = match side {
-        Side::Right => -1.0,
-        Side::Left => 1.0,
-    };
-    let x_at = |u: f64| frame.midline_x + sign * u;
-
+    let masks = Masks::of(ct, options);
+    let frame = frame(&masks.body).map_err(AnatomyError::BadOption)?;
     progress("vessels: the manubrium");
     let manubrium_top = manubrium_top(&masks, &frame).ok_or_else(|| {
-        not_found(format!(
+        AnatomyError::BadOption(format!(
             "no manubrium: no bone within 8 mm of the midline (x = {:.0} mm) in the front 35 % \
              of the body",
             frame.midline_x
         ))
     })?;
+    let place = Placement {
+        masks: &masks,
+        frame,
+        side,
+        sign: match side {
+            Side::Right => -1.0,
+            Side::Left => 1.0,
+        },
+        manubrium_top,
+    };
 
     progress("vessels: the clavicle and the first rib");
-    let window_y = (frame.front_y - 5.0, frame.back_y);
-    let window_z = (manubrium_top.z - 60.0, frame.top_z);
-    let slab = |u: f64| sections(&masks.bone, x_at(u), window_y, window_z);
-    let seed = slab(SEED_U_MM)
-        .into_iter()
-        .filter(|s| {
-            masks
-                .depth_at(&frame, s.centre.x, s.centre.z)
-                .is_some_and(|(front, back)| s.centre.y < front + 0.45 * (back - front))
-                && s.centre.z >= manubrium_top.z - 10.0
-        })
-        .filter(|s| (s.hi - s.lo).max_element() <= 30.0)
-        .max_by(|a, b| a.centre.z.total_cmp(&b.centre.z))
-        .ok_or_else(|| {
-            not_found(format!(
-                "no clavicle: no rod-like bone above the manubrium's top (z = {:.0} mm) less 10 mm at \
-                 {SEED_U_MM} mm from the midline on the {} side",
-                manubrium_top.z,
-                side.name()
-            ))
-        })?;
-    let rod = |s: &Section| (s.hi - s.lo).max_element() <= 30.0;
-    let mut track: Vec<(f64, Section)> = vec![(SEED_U_MM, seed.clone())];
-    let mut clavicle_cut = false;
-    for dir in [-1.0, 1.0] {
-        let mut previous = seed.clone();
-        let mut u = SEED_U_MM;
-        loop {
-            u += dir * STEP_MM;
-            if !(5.0..=200.0).contains(&u) {
-                break;
-            }
-            let next = slab(u)
-                .into_iter()
-                .filter(|s| s.centre.distance(previous.centre) <= 10.0)
-                .min_by(|a, b| {
-                    a.centre
-                        .distance(previous.centre)
-                        .total_cmp(&b.centre.distance(previous.centre))
-                });
-            let Some(next) = next.filter(rod) else { break };
-            if next.cut {
-                clavicle_cut |= dir > 0.0;
-                break;
-            }
-            track.push((u, next.clone()));
-            previous = next;
-        }
-    }
-    track.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let found_clavicle: Vec<DVec3> = track.iter().map(|(_, s)| s.centre).collect();
-    let length: f64 = found_clavicle.windows(2).map(|w| w[0].distance(w[1])).sum();
-    if length < MIN_CLAVICLE_MM {
-        return Err(not_found(format!(
-            "no clavicle: the bone above the first rib at {SEED_U_MM} mm from the midline runs \
-             only {length:.0} mm laterally (at least {MIN_CLAVICLE_MM} mm wanted)"
-        )));
-    }
-
-    // The first rib under each clavicle section, and the vessels' centres between them.
-    let r_v = VEIN_DIAMETER_MM / 2.0;
-    let r_a = ARTERY_DIAMETER_MM / 2.0;
-    let slabs: Vec<(f64, Section, Option<Section>)> = track
-        .par_iter()
-        .map(|(u, clavicle)| {
-            let rib = slab(*u)
-                .into_iter()
-                .filter(|s| {
-                    s.centre.z < clavicle.centre.z - 3.0
-                        && s.centre.distance(clavicle.centre) <= 50.0
-                })
-                .min_by(|a, b| {
-                    a.centre
-                        .distance(clavicle.centre)
-                        .total_cmp(&b.centre.distance(clavicle.centre))
-                });
-            (*u, clavicle.clone(), rib)
-        })
-        .collect();
+    let clavicle = place.track_clavicle()?;
+    let slabs = place.first_ribs(&clavicle.track);
     let first_rib: Vec<DVec3> = slabs
         .iter()
         .filter_map(|(_, _, r)| r.as_ref().map(|r| r.centre))
         .collect();
     if first_rib.is_empty() {
-        return Err(not_found(
+        return Err(AnatomyError::BadOption(
             "no first rib: no bone below the clavicle within 50 mm of it".to_owned(),
         ));
     }
     progress("vessels: routing the vein and the artery");
-    let candidates: Vec<(f64, Vec<Candidate>)> = slabs
-        .iter()
-        .map(|(u, clavicle, rib)| {
-            let c = rib.as_ref().map_or_else(Vec::new, |rib| {
-                slab_candidates(&masks, clavicle, rib, r_v, r_a)
-            });
-            (*u, c)
-        })
-        .collect();
-    let (vein, artery) = route(&masks, &candidates, r_v, r_a).ok_or_else(|| {
-        not_found(format!(
-            "no room for the vein: no {MIN_VESSEL_MM} mm run between the clavicle and the first \
-             rib where a {VEIN_DIAMETER_MM} mm vein and a {ARTERY_DIAMETER_MM} mm artery keep \
-             {CLEARANCE_MM} mm from bone and lung"
-        ))
-    })?;
+    let (vein, artery) = place.vessels(&slabs)?;
 
     progress("vessels: the lung apex");
-    let lung_apex = lung_apex(&masks, frame.midline_x, sign).ok_or_else(|| {
-        not_found(format!(
+    let lung_apex = lung_apex(&masks, place.frame.midline_x, place.sign).ok_or_else(|| {
+        AnatomyError::BadOption(format!(
             "no lung apex: no lung 20 mm or more from the midline on the {} side",
             side.name()
         ))
     })?;
 
     progress("vessels: landmarks");
-    // The junction of the medial and middle thirds, along the track from its medial end: a
-    // third of the tracked length, or of the generator's mean clavicle where the scan cuts it.
-    let whole = if clavicle_cut {
-        length.max(CLAVICLE_MEAN_MM)
-    } else {
-        length
-    };
-    let mut along = 0.0;
-    let mut at_ins = seed.clone();
-    let mut u_ins = SEED_U_MM;
-    for (n, (u, s)) in track.iter().enumerate() {
-        if n > 0 {
-            along += track[n - 1].1.centre.distance(s.centre);
-        }
-        if n == 0 || along <= whole / 3.0 + STEP_MM / 2.0 {
-            (u_ins, at_ins) = (*u, s.clone());
-        }
-    }
-    let x_ins = x_at(u_ins);
-    let insertion = masks
-        .skin_in_front(&frame, x_ins, at_ins.lo.z - INSERTION_BELOW_MM)
-        .ok_or_else(|| {
-            not_found(format!(
-                "no skin in front of x = {x_ins:.0} mm below the clavicle"
-            ))
-        })?;
-    let reach = |aim: DVec3, target: Label| {
-        masks.first_reached(insertion, aim - insertion, target, &vein, &artery)
-    };
-    let u_of = |p: DVec3| sign * (p.x - frame.midline_x);
-    let vein_target = vein
-        .iter()
-        .map(|k| k.0)
-        .filter(|&p| u_of(p) >= u_ins - 30.0)
-        .find(|&p| reach(p, Label::Vein).is_some())
-        .ok_or_else(|| {
-            not_found(format!(
-                "no vein_target: no point of the vein reached by a straight needle from the \
-                 insertion site ({:.1}, {:.1}, {:.1}) mm clear of bone, lung and the artery",
-                insertion.x, insertion.y, insertion.z
-            ))
-        })?;
-    let mut by_slab: Vec<DVec3> = artery.iter().map(|k| k.0).collect();
-    by_slab.sort_by(|a, b| {
-        (u_of(*a) - u_ins)
-            .abs()
-            .total_cmp(&(u_of(*b) - u_ins).abs())
-    });
-    let artery_target = by_slab
-        .into_iter()
-        .find(|&p| reach(p, Label::Artery).is_some())
-        .ok_or_else(|| {
-            not_found(
-                "no artery_target: no point of the artery reached by a straight needle from the \
-                 insertion site clear of bone, lung and the vein"
-                    .to_owned(),
-            )
-        })?;
-    let pleura_target = pleura_target(&masks, frame.midline_x, sign, lung_apex, &|aim| {
-        reach(aim, Label::Lung).map(|(dir, p)| p - dir * 0.75)
-    })
-    .ok_or_else(|| {
-        not_found(
-            "no pleura_target: no lung near the apex reached by a straight needle from the \
-             insertion site clear of bone and vessels"
-                .to_owned(),
-        )
-    })?;
-    let sternal_notch = masks
-        .skin_in_front(&frame, frame.midline_x, manubrium_top.z)
-        .ok_or_else(|| not_found("no skin in front of the manubrium's top".to_owned()))?;
-    let clavicle_point = masks
-        .skin_in_front(&frame, at_ins.centre.x, at_ins.centre.z)
-        .ok_or_else(|| not_found("no skin in front of the clavicle".to_owned()))?;
-    let needle_to_vein_mm =
-        reach(vein_target, Label::Vein).map_or(f64::NAN, |(_, p)| p.distance(insertion));
+    let vessels = [vein.as_slice(), artery.as_slice()];
+    let (landmarks, needle_to_vein_mm) = place.landmarks(&clavicle, lung_apex, vessels)?;
 
     progress("vessels: measuring clearances");
-    let clearances = Clearances {
-        vein_bone_mm: masks.wall_distance(&vein, &masks.bone),
-        vein_lung_mm: masks.wall_distance(&vein, &masks.lung),
-        artery_bone_mm: masks.wall_distance(&artery, &masks.bone),
-        artery_lung_mm: masks.wall_distance(&artery, &masks.lung),
-        artery_vein_gap_mm: axis_samples(&artery)
-            .iter()
-            .map(|&(c, r)| tube_distance(&vein, c) - r)
-            .fold(f64::INFINITY, f64::min),
-        needle_to_vein_mm,
-    };
-    let landmarks = [
-        (landmark::INSERTION_SITE, insertion),
-        (landmark::VEIN_TARGET, vein_target),
-        (landmark::ARTERY_TARGET, artery_target),
-        (landmark::PLEURA_TARGET, pleura_target),
-        (landmark::STERNAL_NOTCH, sternal_notch),
-        (landmark::CLAVICLE_POINT, clavicle_point),
-    ]
-    .into_iter()
-    .map(|(n, p)| (n.to_owned(), p))
-    .collect();
+    let clearances = masks.clearances(vessels, needle_to_vein_mm);
     Ok(CtVessels {
         side,
         found: Found {
-            midline_x_mm: frame.midline_x,
+            midline_x_mm: place.frame.midline_x,
             manubrium_top,
-            clavicle: found_clavicle,
-            clavicle_cut,
+            clavicle: clavicle.track.iter().map(|(_, s)| s.centre).collect(),
+            clavicle_cut: clavicle.cut,
             first_rib,
             lung_apex,
         },
@@ -804,6 +597,327 @@ pub fn ct_vessels(
         landmarks,
         clearances,
     })
+}
+
+impl Masks {
+    /// The masks of `ct` as [`crate::scene_from_ct`] makes them with `options`.
+    fn of(ct: &Volume<f32>, options: &SceneOptions) -> Masks {
+        let body = ct_body(ct, options, &mut |_| ());
+        let min_voxels = voxels_in(&body, options.min_component_mm3);
+        let (bone, _) = bone_mask(
+            ct,
+            &body,
+            options.bone_hu,
+            options.bone_seed_hu,
+            min_voxels,
+            None,
+        );
+        let (lung, _) = lung_mask(ct, &body, options.lung_hu, min_voxels);
+        let mut blocked = bone.clone();
+        blocked
+            .data_mut()
+            .par_iter_mut()
+            .zip(lung.data().par_iter().zip(body.data().par_iter()))
+            .for_each(|(b, (&l, &inside))| *b = *b || l || !inside);
+        Masks {
+            body,
+            bone,
+            lung,
+            blocked,
+        }
+    }
+
+    /// The clearances of the placed `[vein, artery]`, with the needle's path to the vein.
+    fn clearances(
+        &self,
+        [vein, artery]: [&[(DVec3, f64)]; 2],
+        needle_to_vein_mm: f64,
+    ) -> Clearances {
+        Clearances {
+            vein_bone_mm: self.wall_distance(vein, &self.bone),
+            vein_lung_mm: self.wall_distance(vein, &self.lung),
+            artery_bone_mm: self.wall_distance(artery, &self.bone),
+            artery_lung_mm: self.wall_distance(artery, &self.lung),
+            artery_vein_gap_mm: axis_samples(artery)
+                .iter()
+                .map(|&(c, r)| tube_distance(vein, c) - r)
+                .fold(f64::INFINITY, f64::min),
+            needle_to_vein_mm,
+        }
+    }
+}
+
+/// The clavicle as tracked: its sections by distance `u` from the midline (mm, ascending).
+struct Clavicle {
+    track: Vec<(f64, Section)>,
+    /// Whether the track's lateral end is where the clavicle leaves the scan.
+    cut: bool,
+    /// The track's length along its centres, mm.
+    length: f64,
+}
+
+impl Clavicle {
+    /// The slab of the junction of the medial and middle thirds, along the track from its
+    /// medial end: a third of the tracked length, or of the generator's mean clavicle where
+    /// the scan cuts it.
+    fn insertion_slab(&self) -> &(f64, Section) {
+        let whole = if self.cut {
+            self.length.max(CLAVICLE_MEAN_MM)
+        } else {
+            self.length
+        };
+        let mut along = 0.0;
+        let mut chosen = &self.track[0];
+        for (n, entry) in self.track.iter().enumerate() {
+            if n > 0 {
+                along += self.track[n - 1].1.centre.distance(entry.1.centre);
+            }
+            if n == 0 || along <= whole / 3.0 + STEP_MM / 2.0 {
+                chosen = entry;
+            }
+        }
+        chosen
+    }
+}
+
+/// What the vessels are placed by: the CT's masks and frame, the side and the manubrium.
+struct Placement<'a> {
+    masks: &'a Masks,
+    frame: Frame,
+    side: Side,
+    /// Towards the procedure side along x: −1 on the right, +1 on the left.
+    sign: f64,
+    /// The manubrium's top on the midline.
+    manubrium_top: DVec3,
+}
+
+impl Placement<'_> {
+    /// The x at `u` mm from the midline towards the procedure side.
+    fn x_at(&self, u: f64) -> f64 {
+        self.frame.midline_x + self.sign * u
+    }
+
+    /// How far `p` lies from the midline towards the procedure side, mm.
+    fn u_of(&self, p: DVec3) -> f64 {
+        self.sign * (p.x - self.frame.midline_x)
+    }
+
+    /// The bone sections of the sagittal slab at `u`, from 5 mm before the body's front to
+    /// its back and from 60 mm below the manubrium's top to the scan's top.
+    fn slab(&self, u: f64) -> Vec<Section> {
+        let window_y = (self.frame.front_y - 5.0, self.frame.back_y);
+        let window_z = (self.manubrium_top.z - 60.0, self.frame.top_z);
+        sections(&self.masks.bone, self.x_at(u), window_y, window_z)
+    }
+
+    /// The clavicle's seed at [`SEED_U_MM`]: the highest rod-like section above the
+    /// manubrium's top less 10 mm in the front 45 % of the body's depth at its own level.
+    fn clavicle_seed(&self) -> Result<Section, AnatomyError> {
+        let (masks, frame, top) = (self.masks, &self.frame, self.manubrium_top);
+        self.slab(SEED_U_MM)
+            .into_iter()
+            .filter(|s| {
+                masks
+                    .depth_at(frame, s.centre.x, s.centre.z)
+                    .is_some_and(|(front, back)| s.centre.y < front + 0.45 * (back - front))
+                    && s.centre.z >= top.z - 10.0
+            })
+            .filter(rod)
+            .max_by(|a, b| a.centre.z.total_cmp(&b.centre.z))
+            .ok_or_else(|| {
+                AnatomyError::BadOption(format!(
+                    "no clavicle: no rod-like bone above the manubrium's top (z = {:.0} mm) less 10 mm at \
+                     {SEED_U_MM} mm from the midline on the {} side",
+                    top.z,
+                    self.side.name()
+                ))
+            })
+    }
+
+    /// The clavicle tracked from its seed medially and laterally, slab by slab, to the
+    /// nearest rod-like section within 10 mm of the last; refused when shorter than
+    /// [`MIN_CLAVICLE_MM`].
+    fn track_clavicle(&self) -> Result<Clavicle, AnatomyError> {
+        let seed = self.clavicle_seed()?;
+        let mut track: Vec<(f64, Section)> = vec![(SEED_U_MM, seed.clone())];
+        let mut cut = false;
+        for dir in [-1.0, 1.0] {
+            let mut previous = seed.clone();
+            let mut u = SEED_U_MM;
+            loop {
+                u += dir * STEP_MM;
+                if !(5.0..=200.0).contains(&u) {
+                    break;
+                }
+                let next = self
+                    .slab(u)
+                    .into_iter()
+                    .filter(|s| s.centre.distance(previous.centre) <= 10.0)
+                    .min_by(|a, b| {
+                        a.centre
+                            .distance(previous.centre)
+                            .total_cmp(&b.centre.distance(previous.centre))
+                    });
+                let Some(next) = next.filter(rod) else { break };
+                if next.cut {
+                    cut |= dir > 0.0;
+                    break;
+                }
+                track.push((u, next.clone()));
+                previous = next;
+            }
+        }
+        track.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let length: f64 = track
+            .windows(2)
+            .map(|w| w[0].1.centre.distance(w[1].1.centre))
+            .sum();
+        if length < MIN_CLAVICLE_MM {
+            return Err(AnatomyError::BadOption(format!(
+                "no clavicle: the bone above the first rib at {SEED_U_MM} mm from the midline runs \
+                 only {length:.0} mm laterally (at least {MIN_CLAVICLE_MM} mm wanted)"
+            )));
+        }
+        Ok(Clavicle { track, cut, length })
+    }
+
+    /// Each clavicle section with the first rib under it: the section of its slab below it
+    /// nearest it (within 50 mm).
+    fn first_ribs(&self, track: &[(f64, Section)]) -> Vec<(f64, Section, Option<Section>)> {
+        track
+            .par_iter()
+            .map(|(u, clavicle)| {
+                let rib = self
+                    .slab(*u)
+                    .into_iter()
+                    .filter(|s| {
+                        s.centre.z < clavicle.centre.z - 3.0
+                            && s.centre.distance(clavicle.centre) <= 50.0
+                    })
+                    .min_by(|a, b| {
+                        a.centre
+                            .distance(clavicle.centre)
+                            .total_cmp(&b.centre.distance(clavicle.centre))
+                    });
+                (*u, clavicle.clone(), rib)
+            })
+            .collect()
+    }
+
+    /// The vein's and the artery's knots, routed through the candidates between each slab's
+    /// clavicle and first rib.
+    fn vessels(
+        &self,
+        slabs: &[(f64, Section, Option<Section>)],
+    ) -> Result<(Knots, Knots), AnatomyError> {
+        let r_v = VEIN_DIAMETER_MM / 2.0;
+        let r_a = ARTERY_DIAMETER_MM / 2.0;
+        let candidates: Vec<(f64, Vec<Candidate>)> = slabs
+            .iter()
+            .map(|(u, clavicle, rib)| {
+                let c = rib.as_ref().map_or_else(Vec::new, |rib| {
+                    slab_candidates(self.masks, clavicle, rib, r_v, r_a)
+                });
+                (*u, c)
+            })
+            .collect();
+        route(self.masks, &candidates, r_v, r_a).ok_or_else(|| {
+            AnatomyError::BadOption(format!(
+                "no room for the vein: no {MIN_VESSEL_MM} mm run between the clavicle and the first \
+                 rib where a {VEIN_DIAMETER_MM} mm vein and a {ARTERY_DIAMETER_MM} mm artery keep \
+                 {CLEARANCE_MM} mm from bone and lung"
+            ))
+        })
+    }
+
+    /// Every landmark of [`landmark::ALL`] (see the module docs), and the distance from the
+    /// insertion site to the vein's wall on the line to `vein_target` (NaN if not reached).
+    fn landmarks(
+        &self,
+        clavicle: &Clavicle,
+        lung_apex: DVec3,
+        [vein, artery]: [&[(DVec3, f64)]; 2],
+    ) -> Result<(Vec<(String, DVec3)>, f64), AnatomyError> {
+        let (masks, frame) = (self.masks, &self.frame);
+        let (u_ins, at_ins) = clavicle.insertion_slab();
+        let x_ins = self.x_at(*u_ins);
+        let insertion = masks
+            .skin_in_front(frame, x_ins, at_ins.lo.z - INSERTION_BELOW_MM)
+            .ok_or_else(|| {
+                AnatomyError::BadOption(format!(
+                    "no skin in front of x = {x_ins:.0} mm below the clavicle"
+                ))
+            })?;
+        let reach = |aim: DVec3, target: Label| {
+            masks.first_reached(insertion, aim - insertion, target, vein, artery)
+        };
+        let vein_target = vein
+            .iter()
+            .map(|k| k.0)
+            .filter(|&p| self.u_of(p) >= u_ins - 30.0)
+            .find(|&p| reach(p, Label::Vein).is_some())
+            .ok_or_else(|| {
+                AnatomyError::BadOption(format!(
+                    "no vein_target: no point of the vein reached by a straight needle from the \
+                     insertion site ({:.1}, {:.1}, {:.1}) mm clear of bone, lung and the artery",
+                    insertion.x, insertion.y, insertion.z
+                ))
+            })?;
+        let mut by_slab: Vec<DVec3> = artery.iter().map(|k| k.0).collect();
+        by_slab.sort_by(|a, b| {
+            (self.u_of(*a) - u_ins)
+                .abs()
+                .total_cmp(&(self.u_of(*b) - u_ins).abs())
+        });
+        let artery_target = by_slab
+            .into_iter()
+            .find(|&p| reach(p, Label::Artery).is_some())
+            .ok_or_else(|| {
+                AnatomyError::BadOption(
+                    "no artery_target: no point of the artery reached by a straight needle from \
+                     the insertion site clear of bone, lung and the vein"
+                        .to_owned(),
+                )
+            })?;
+        let pleura_target = pleura_target(masks, frame.midline_x, self.sign, lung_apex, &|aim| {
+            reach(aim, Label::Lung).map(|(dir, p)| p - dir * 0.75)
+        })
+        .ok_or_else(|| {
+            AnatomyError::BadOption(
+                "no pleura_target: no lung near the apex reached by a straight needle from the \
+                 insertion site clear of bone and vessels"
+                    .to_owned(),
+            )
+        })?;
+        let skin_in_front = |p: DVec3, what: &str| {
+            masks
+                .skin_in_front(frame, p.x, p.z)
+                .ok_or_else(|| AnatomyError::BadOption(format!("no skin in front of {what}")))
+        };
+        let notch_level = DVec3::new(frame.midline_x, 0.0, self.manubrium_top.z);
+        let sternal_notch = skin_in_front(notch_level, "the manubrium's top")?;
+        let clavicle_point = skin_in_front(at_ins.centre, "the clavicle")?;
+        let needle_to_vein_mm =
+            reach(vein_target, Label::Vein).map_or(f64::NAN, |(_, p)| p.distance(insertion));
+        let landmarks = [
+            (landmark::INSERTION_SITE, insertion),
+            (landmark::VEIN_TARGET, vein_target),
+            (landmark::ARTERY_TARGET, artery_target),
+            (landmark::PLEURA_TARGET, pleura_target),
+            (landmark::STERNAL_NOTCH, sternal_notch),
+            (landmark::CLAVICLE_POINT, clavicle_point),
+        ]
+        .into_iter()
+        .map(|(n, p)| (n.to_owned(), p))
+        .collect();
+        Ok((landmarks, needle_to_vein_mm))
+    }
+}
+
+/// Whether a bone section is rod-like: at most 30 mm across (an adult clavicle is 1–2 cm
+/// thick, Gray's Anatomy, and a sagittal slab cuts it obliquely).
+fn rod(s: &Section) -> bool {
+    (s.hi - s.lo).max_element() <= 30.0
 }
 
 /// The manubrium's top: among bone voxels within 8 mm of the midline in the front 35 % of the
@@ -971,13 +1085,12 @@ fn slab_candidates(
 /// the slab step (a dynamic programme), cut where the straight segments between knots are not
 /// clear (checked at their quarter points); the longest piece of at least [`MIN_VESSEL_MM`]: the
 /// vein's and the artery's knots.
-#[allow(clippy::type_complexity)]
 fn route(
     masks: &Masks,
     slabs: &[(f64, Vec<Candidate>)],
     r_v: f64,
     r_a: f64,
-) -> Option<(Vec<(DVec3, f64)>, Vec<(DVec3, f64)>)> {
+) -> Option<(Knots, Knots)> {
     let adjacent = |a: f64, b: f64| (a - b).abs() <= STEP_MM * 1.5;
     let mut pieces: Vec<Vec<Candidate>> = Vec::new();
     let mut start = 0;
@@ -1118,8 +1231,7 @@ fn tube_mesh(knots: &[(DVec3, f64)], surface: &SurfaceOptions) -> Result<TriMesh
             -tube_distance(knots, p) as f32
         })
         .collect();
-    let volume = Volume::new(dims, [TUBE_GRID_MM; 3], lo, data)
-        .map_err(|e| AnatomyError::BadOption(e.to_string()))?;
+    let volume = Volume::new(dims, [TUBE_GRID_MM; 3], lo, data)?;
     let mesh = crate::marching_cubes(&volume, 0.0)?;
     match surface.target_triangles {
         Some(t) => crate::decimate(&mesh, t),

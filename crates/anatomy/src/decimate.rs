@@ -38,13 +38,10 @@ pub fn decimate_within(
         .iter()
         .map(|p| (*p - base).as_vec3().to_array())
         .collect();
-    let bytes: &[u8] = bytemuck::cast_slice(&positions);
-    let adapter = meshopt::VertexDataAdapter::new(bytes, 12, 0)
-        .map_err(|e| AnatomyError::BadOption(format!("meshopt: {e}")))?;
     let indices: Vec<u32> = mesh.triangles().iter().flatten().copied().collect();
-    let simplified = meshopt::simplify(
+    let simplified = meshopt::simplify_decoder(
         &indices,
-        &adapter,
+        &positions,
         target_triangles * 3,
         max_relative_error,
         meshopt::SimplifyOptions::LockBorder,

@@ -27,6 +27,10 @@ pub enum AnatomyError {
     /// The resulting mesh could not be built (e.g. more vertices than `u32` indices reach).
     #[error("could not build the mesh: {0}")]
     Mesh(#[from] clem_geom::GeomError),
+    /// A volume could not be built on the grid asked for (a zero or non-finite spacing or
+    /// size, or samples that do not fill it).
+    #[error("{0}")]
+    Volume(#[from] clem_geom::VolumeError),
     /// An option is out of its documented range (the message names it and its range).
     #[error("{0}")]
     BadOption(String),

@@ -101,11 +101,23 @@ where
     if level < min || level > max {
         return Err(AnatomyError::LevelOutsideData { level, min, max });
     }
+    let (positions, triangles) = gather(volume, &slabs)?;
+    drop(slabs);
+    let (positions, triangles) = remove_degenerate(positions, triangles);
+    Ok(TriMesh::new(positions, triangles)?)
+}
+
+/// The slabs gathered into one mesh in parallel: vertices to world coordinates (through the
+/// volume's origin, spacing and direction), slab-local vertex numbers to global ones.
+fn gather<T>(
+    volume: &Volume<T>,
+    slabs: &[Slab],
+) -> Result<(Vec<DVec3>, Vec<[u32; 3]>), AnatomyError> {
     // Slab k owns the vertices of plane k's x and y edges and of the z edges up to plane k + 1
     // (the last slab also owns the last plane's); offsets[k] is its first global index.
     let mut offsets = Vec::with_capacity(slabs.len() + 1);
     let mut total = 0usize;
-    for slab in &slabs {
+    for slab in slabs {
         offsets.push(total);
         total += slab.vertices.len();
     }
@@ -113,8 +125,6 @@ where
     if total >= NONE as usize {
         return Err(clem_geom::GeomError::TooManyVertices(total).into());
     }
-    // Gather the slabs into one mesh in parallel: vertices to world coordinates, slab-local
-    // vertex numbers to global ones.
     let [sx, sy, sz] = volume.spacing_mm();
     let origin = volume.origin_mm();
     let dir = volume.direction();
@@ -125,7 +135,7 @@ where
         let mut pos_chunks = Vec::with_capacity(slabs.len());
         let mut tri_chunks = Vec::with_capacity(slabs.len());
         let (mut pos_rest, mut tri_rest) = (positions.as_mut_slice(), triangles.as_mut_slice());
-        for slab in &slabs {
+        for slab in slabs {
             let (p, rest) = pos_rest.split_at_mut(slab.vertices.len());
             pos_chunks.push(p);
             pos_rest = rest;
@@ -155,9 +165,7 @@ where
                 }
             });
     }
-    drop(slabs);
-    let (positions, triangles) = remove_degenerate(positions, triangles);
-    Ok(TriMesh::new(positions, triangles)?)
+    Ok((positions, triangles))
 }
 
 /// The samples and level, with the flat-index arithmetic.
@@ -319,11 +327,108 @@ impl<T: Copy + Into<f64>> Grid<'_, T> {
         }
     }
 
+    /// Numbers the vertices slab `k` owns (plane `k`'s x and y edges, the z edges to plane
+    /// `k + 1`, and for the last slab plane `k + 1`'s x and y edges) and pushes their
+    /// index-space positions; numbers plane `k + 1`'s x and y edges in the next slab's order
+    /// (flagged [`NEXT_PLANE`]) otherwise. Returns the positions and the next free number.
+    fn number_edges(&self, k: usize, scratch: &mut Scratch) -> (Vec<[f64; 3]>, u32) {
+        let (nx, level) = (self.nx, self.level);
+        let nxy = nx * self.ny;
+        let Scratch {
+            m0, m1, xs, ys, zs, ..
+        } = scratch;
+        let [x0, x1] = xs;
+        let [y0, y1] = ys;
+        let mut vertices = Vec::new();
+        let mut next = 0u32;
+        self.number_xy(k, m0, 0, &mut next, x0, y0, Some(&mut vertices));
+        let (base, up) = (k * nxy, (k + 1) * nxy);
+        for_each_diff(m0, m1, |n| {
+            zs[n] = next;
+            next += 1;
+            let (a, b) = (self.value(base + n), self.value(up + n));
+            let t = crossing(a, b, level);
+            vertices.push([(n % nx) as f64, (n / nx) as f64, k as f64 + t]);
+        });
+        if k + 2 == self.nz {
+            self.number_xy(k + 1, m1, 0, &mut next, x1, y1, Some(&mut vertices));
+        } else {
+            let mut up_next = 0u32;
+            self.number_xy(k + 1, m1, NEXT_PLANE, &mut up_next, x1, y1, None);
+        }
+        (vertices, next)
+    }
+
+    /// The asymptotic decider on the ambiguous faces `amb` (a bit per face) of the cell whose
+    /// corner 0 is sample `n0`: a bit per face whose inside corners are joined.
+    #[inline]
+    fn face_decisions(&self, n0: usize, amb: u8, corner_offset: &[usize; 8]) -> usize {
+        let mut bits = 0usize;
+        for (face, q) in FACE_CORNERS.iter().enumerate() {
+            if amb & (1 << face) == 0 {
+                continue;
+            }
+            let [a, b, c, d] = q.map(|c| self.value(n0 + corner_offset[c as usize]) - self.level);
+            // (a, c) and (b, d) are the diagonal pairs; the inside pair is positive.
+            let (inside, outside) = if a > 0.0 {
+                (a * c, b * d)
+            } else {
+                (b * d, a * c)
+            };
+            if inside > outside {
+                bits |= 1 << face;
+            }
+        }
+        bits
+    }
+
+    /// The extra vertex inside cell `(i, j, k)` (corner 0 at sample `n0`): the mean of the
+    /// crossings on the edges `centre_edges` (a bit per edge of [`EDGES`]), index space.
+    #[inline]
+    fn centre_vertex(
+        &self,
+        [i, j, k]: [usize; 3],
+        n0: usize,
+        centre_edges: u16,
+        corner_offset: &[usize; 8],
+    ) -> [f64; 3] {
+        let mut sum = [0.0; 3];
+        let mut count = 0.0;
+        for (e, &(axis, c)) in EDGES.iter().enumerate() {
+            if centre_edges & (1 << e) == 0 {
+                continue;
+            }
+            let d = c | (1 << axis);
+            let (a, b) = (
+                self.value(n0 + corner_offset[c as usize]),
+                self.value(n0 + corner_offset[d as usize]),
+            );
+            let mut p = [
+                (i + usize::from(c & 1)) as f64,
+                (j + usize::from((c >> 1) & 1)) as f64,
+                (k + usize::from(c >> 2)) as f64,
+            ];
+            p[axis as usize] += crossing(a, b, self.level);
+            for (s, q) in sum.iter_mut().zip(p) {
+                *s += q;
+            }
+            count += 1.0;
+        }
+        sum.map(|s| s / count)
+    }
+
     /// Vertices and triangles of the cells between planes `k` and `k + 1`.
     fn slab(&self, k: usize, tables: &Tables, flip: bool, scratch: &mut Scratch) -> Slab {
-        let (nx, ny, level) = (self.nx, self.ny, self.level);
+        let (nx, ny) = (self.nx, self.ny);
         let nxy = nx * ny;
-        let last = k + 2 == self.nz;
+        self.mask(k, &mut scratch.m0);
+        self.mask(k + 1, &mut scratch.m1);
+        let mut range = self.range(k);
+        if k + 2 == self.nz {
+            let up_range = self.range(k + 1);
+            range = (range.0.min(up_range.0), range.1.max(up_range.1));
+        }
+        let (mut vertices, mut next) = self.number_edges(k, scratch);
         let Scratch {
             m0,
             m1,
@@ -332,34 +437,6 @@ impl<T: Copy + Into<f64>> Grid<'_, T> {
             zs,
             col,
         } = scratch;
-        self.mask(k, m0);
-        self.mask(k + 1, m1);
-        let mut range = self.range(k);
-        if last {
-            let up_range = self.range(k + 1);
-            range = (range.0.min(up_range.0), range.1.max(up_range.1));
-        }
-        let mut vertices = Vec::new();
-        let mut next = 0u32;
-        {
-            let [x0, x1] = xs;
-            let [y0, y1] = ys;
-            self.number_xy(k, m0, 0, &mut next, x0, y0, Some(&mut vertices));
-            let (base, up) = (k * nxy, (k + 1) * nxy);
-            for_each_diff(m0, m1, |n| {
-                zs[n] = next;
-                next += 1;
-                let (a, b) = (self.value(base + n), self.value(up + n));
-                let t = crossing(a, b, level);
-                vertices.push([(n % nx) as f64, (n / nx) as f64, k as f64 + t]);
-            });
-            if last {
-                self.number_xy(k + 1, m1, 0, &mut next, x1, y1, Some(&mut vertices));
-            } else {
-                let mut up_next = 0u32;
-                self.number_xy(k + 1, m1, NEXT_PLANE, &mut up_next, x1, y1, None);
-            }
-        }
         let mut out = Vec::new();
         let base = k * nxy;
         let corner_offset: [usize; 8] =
@@ -390,59 +467,22 @@ impl<T: Copy + Into<f64>> Grid<'_, T> {
                     i += 1;
                     continue;
                 }
-                let mut bits = 0usize;
+                let n0 = base + r0 + i;
                 let amb = tables.ambiguous[config];
-                if amb != 0 {
-                    let n0 = base + r0 + i;
-                    for (face, q) in FACE_CORNERS.iter().enumerate() {
-                        if amb & (1 << face) == 0 {
-                            continue;
-                        }
-                        let [a, b, c, d] =
-                            q.map(|c| self.value(n0 + corner_offset[c as usize]) - level);
-                        // (a, c) and (b, d) are the diagonal pairs; the inside pair is positive.
-                        let (inside, outside) = if a > 0.0 {
-                            (a * c, b * d)
-                        } else {
-                            (b * d, a * c)
-                        };
-                        if inside > outside {
-                            bits |= 1 << face;
-                        }
-                    }
-                }
+                let bits = if amb != 0 {
+                    self.face_decisions(n0, amb, &corner_offset)
+                } else {
+                    0
+                };
                 let entry = config * 64 + bits;
                 let tris = &tables.tris
                     [tables.offsets[entry] as usize..tables.offsets[entry + 1] as usize];
                 let mut centre = NONE;
                 let centre_edges = tables.centre[entry];
                 if centre_edges != 0 {
-                    let mut sum = [0.0; 3];
-                    let mut count = 0.0;
-                    for (e, &(axis, c)) in EDGES.iter().enumerate() {
-                        if centre_edges & (1 << e) == 0 {
-                            continue;
-                        }
-                        let d = c | (1 << axis);
-                        let n0 = base + r0 + i;
-                        let (a, b) = (
-                            self.value(n0 + corner_offset[c as usize]),
-                            self.value(n0 + corner_offset[d as usize]),
-                        );
-                        let mut p = [
-                            (i + usize::from(c & 1)) as f64,
-                            (j + usize::from((c >> 1) & 1)) as f64,
-                            (k + usize::from(c >> 2)) as f64,
-                        ];
-                        p[axis as usize] += crossing(a, b, level);
-                        for (s, q) in sum.iter_mut().zip(p) {
-                            *s += q;
-                        }
-                        count += 1.0;
-                    }
                     centre = next;
                     next += 1;
-                    vertices.push(sum.map(|s| s / count));
+                    vertices.push(self.centre_vertex([i, j, k], n0, centre_edges, &corner_offset));
                 }
                 for tri in tris {
                     let v = tri.map(|e| {
@@ -474,7 +514,6 @@ impl<T: Copy + Into<f64>> Grid<'_, T> {
         }
     }
 }
-
 /// Drops triangles with two coincident corners and merges those corners (the coincident
 /// vertices come from samples exactly at the level, and the same index-space point always maps
 /// to the same world point); then drops the vertices no triangle uses.

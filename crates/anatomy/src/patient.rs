@@ -604,103 +604,19 @@ fn draw(rng: &mut Rng, bmi: Option<f64>) -> PatientParams {
 /// Builds the body from drawn numbers; `None` when the pieces do not fit together (the vein
 /// not clear of bone, the lung not placeable at the drawn gap).
 fn build(params: &PatientParams, side: Side) -> Option<Body> {
-    let clavicle_radius = params.clavicle_diameter_mm / 2.0;
-    let mut body = Body {
-        // At least 188 mm, so the skin stays curved to the modelled box's lateral face (185 mm)
-        // and no flat shelf of body shows beside the chest.
-        torso_half_width: (190.0 + 3.0 * (params.bmi - 25.0)).clamp(188.0, 235.0),
-        fat: params.fat_mm,
-        pectoralis: 0.0,
-        clavicle_length: params.clavicle_length_mm,
-        clavicle_radius,
-        // Skin, half the fat (it thins over the bone, chosen) and 2 mm of periosteum and
-        // platysma over the clavicle (chosen).
-        clavicle_cover: SKIN_MM + 0.5 * params.fat_mm + 2.0,
-        clavicle: Vec::new(),
-        ribs: [Vec::new(), Vec::new(), Vec::new()],
-        vein: Tube::default(),
-        artery: Tube::default(),
-        // Nowhere until placed: nothing is lung before the lung is built.
-        lung_centre: DVec3::splat(1e6),
-        insertion: DVec3::ZERO,
-        vein_target: DVec3::ZERO,
-        reach: [Reach::ALL; 6],
-    };
-    body.clavicle = (0..=16)
-        .map(|n| {
-            let u = CLAVICLE_MEDIAL_X_MM + params.clavicle_length_mm * f64::from(n) / 16.0;
-            let z = body.clavicle_z(u);
-            // The centre behind the ridge's top by the cover and the radius.
-            let top = body.skin_base(-u, z) - body.ridge(u);
-            DVec3::new(-u, top + body.clavicle_cover + clavicle_radius, z)
-        })
-        .collect();
+    let mut body = Body::unplaced(params);
+    body.clavicle = body.clavicle_axis();
     // The pectoralis major: what the drawn vein depth leaves under the fat (at least 4 mm),
     // less the subclavius and clavipectoral fascia in front of the vein (3 mm, chosen).
     body.pectoralis = (params.vein_depth_mm - SKIN_MM - params.fat_mm - 3.0).max(4.0);
-    // The vein: the subclavian under the clavicle's medial and middle thirds, the vein's wall
-    // `vein_depth_mm` below the skin, its top `subclavius_mm` below the clavicle's lower
-    // surface; the axillary vein laterally, descending; the brachiocephalic vein medially.
-    let r_v = params.vein_diameter_mm / 2.0;
-    let r_ax = params.axillary_diameter_mm / 2.0;
-    let vein_at = |x: f64, depth: f64, r: f64, dz: f64| {
-        let u = x.abs();
-        let z = body.clavicle_z(u) - clavicle_radius - params.subclavius_mm - r + dz;
-        let s = body.under(x, z, 0.0);
-        (s + body.inward_normal(s) * (depth + r), r)
+    body.vein = Tube {
+        knots: body.vein_knots(params, side),
     };
-    let d = params.vein_depth_mm;
-    let l = params.clavicle_length_mm;
-    let mut vein = match side {
-        Side::Right => vec![
-            vein_at(-12.0, d, r_v, -60.0),
-            vein_at(-16.0, d, r_v, -30.0),
-            vein_at(-24.0, d, r_v, -6.0),
-        ],
-        Side::Left => vec![
-            vein_at(15.0, d, r_v, -28.0),
-            vein_at(-4.0, d, r_v, -14.0),
-            vein_at(-24.0, d, r_v, -4.0),
-        ],
-    };
-    for x in [-35.0, -50.0, -65.0, -80.0, -95.0] {
-        vein.push(vein_at(x, d, r_v, 0.0));
-    }
-    let lateral = -(CLAVICLE_MEDIAL_X_MM + l);
-    vein.push(vein_at(-110.0, d + 1.0, r_ax, -6.0));
-    vein.push(vein_at(lateral.max(-180.0), d + 1.0, r_ax, -30.0));
-    body.vein = Tube { knots: vein };
     // The vein must clear the clavicle (the subclavius between them).
-    let clear_of_clavicle = body.vein.knots.iter().all(|(c, r)| {
-        crate::phantom::polyline_distance_to(*c, &body.clavicle) - clavicle_radius - r >= 1.5
-    });
-    if !clear_of_clavicle {
+    if !body.clear_of_clavicle(&body.vein, 1.5) {
         return None;
     }
-    // Rib 1: under the subclavian vein (it lies on the rib's upper surface), from the
-    // manubrium to the rib's lateral border, then back towards T1. Ribs 2 and 3: on the chest
-    // wall, their anterior ends 50 and 80 mm below the notch, rising laterally (chosen).
-    let mut rib1 = vec![{
-        let (c, r) = body.vein.knots[3];
-        DVec3::new(-26.0, c.y - 6.0, c.z - r - RIB_HALF_MM[0] - 8.0)
-    }];
-    for &(c, r) in &body.vein.knots[3..8] {
-        rib1.push(c + DVec3::new(0.0, 4.0, -(r + RIB_HALF_MM[0] + 0.8)));
-    }
-    let last = *rib1.last()?;
-    rib1.push(last + DVec3::new(-14.0, 18.0, 2.0));
-    rib1.push(last + DVec3::new(-10.0, 40.0, 10.0));
-    rib1.push(last + DVec3::new(10.0, 60.0, 18.0));
-    let wall_rib = |z0: f64| -> Vec<DVec3> {
-        (0..=10)
-            .map(|n| {
-                let x = -25.0 - 12.0 * f64::from(n);
-                let z = z0 + 0.25 * (-25.0 - x).abs();
-                body.under(x, z, body.wall_depth(x) + RIB_HALF_MM[0])
-            })
-            .collect()
-    };
-    body.ribs = [rib1, wall_rib(-50.0), wall_rib(-80.0)];
+    body.ribs = body.rib_axes()?;
     // The textbook line and the lung behind it, chosen before the artery is placed (nothing
     // is lung yet): the first candidate line whose lung can be placed.
     let (insertion, vein_target, lung_centre) = textbook_lines(&body, params)
@@ -714,68 +630,198 @@ fn build(params: &PatientParams, side: Side) -> Option<Body> {
     body.insertion = insertion;
     body.vein_target = vein_target;
     body.lung_centre = lung_centre;
-    // The artery: posterior and superior to the vein, the anterior scalene between their
-    // walls; raised over the pleural dome where it would come within 2 mm of the lung.
-    let r_a = params.artery_diameter_mm / 2.0;
-    let up = 65f64.to_radians();
-    let offset = DVec3::new(0.0, up.cos(), up.sin());
-    // Laterally the axillary artery stays higher while the vein descends into the axilla
-    // (Gray's Anatomy): the lateral knots rise 8 and 20 mm over the vein's offset (chosen).
-    let rise = [0.0, 0.0, 0.0, 0.0, 0.0, 8.0, 20.0];
-    let mut artery: Vec<(DVec3, f64)> = body.vein.knots[3..]
-        .iter()
-        .zip(rise)
-        .map(|(&(c, r), up)| {
-            (
-                c + offset * (r + params.artery_vein_gap_mm + r_a) + DVec3::Z * up,
-                r_a,
-            )
-        })
-        .collect();
-    let first = artery.first()?.0;
-    let origin = match side {
-        Side::Right => vec![
-            (first + DVec3::new(14.0, 18.0, -45.0), r_a + 1.0),
-            (first + DVec3::new(8.0, 10.0, -18.0), r_a),
-        ],
-        Side::Left => vec![
-            (first + DVec3::new(8.0, 35.0, -60.0), r_a + 1.0),
-            (first + DVec3::new(4.0, 20.0, -25.0), r_a),
-        ],
+    body.artery = Tube {
+        knots: body.artery_knots(params, side)?,
     };
-    artery.splice(0..0, origin);
-    // The origin stays medial of the lung (in the mediastinum): moved towards the midline
-    // where it would come within 2 mm of it; further out the artery arches over the pleural
-    // dome (Gray's Anatomy): moved out from the lung's axis.
-    for (i, knot) in artery.iter_mut().enumerate() {
-        let c = body.lung_centre;
-        let out = (knot.0 - DVec3::new(c.x, c.y, knot.0.z.min(c.z))).normalize_or(DVec3::Z);
-        let step = if i < 2 { DVec3::X } else { out };
-        let mut moved = 0.0;
-        while -body.lung_inside_mm(knot.0) < knot.1 + 2.0 && moved < 40.0 {
-            knot.0 += step;
-            moved += 1.0;
+    body.reach = body.reaches();
+    let clear = body.clear_of_clavicle(&body.artery, 1.0)
+        && body
+            .artery
+            .knots
+            .iter()
+            .all(|(c, r)| -body.lung_inside_mm(*c) >= r + 1.5);
+    clear.then_some(body)
+}
+
+impl Body {
+    /// The body of `params` with nothing placed yet: its layers and the clavicle's size, no
+    /// bones, vessels or lung.
+    fn unplaced(params: &PatientParams) -> Body {
+        Body {
+            // At least 188 mm, so the skin stays curved to the modelled box's lateral face
+            // (185 mm) and no flat shelf of body shows beside the chest.
+            torso_half_width: (190.0 + 3.0 * (params.bmi - 25.0)).clamp(188.0, 235.0),
+            fat: params.fat_mm,
+            pectoralis: 0.0,
+            clavicle_length: params.clavicle_length_mm,
+            clavicle_radius: params.clavicle_diameter_mm / 2.0,
+            // Skin, half the fat (it thins over the bone, chosen) and 2 mm of periosteum and
+            // platysma over the clavicle (chosen).
+            clavicle_cover: SKIN_MM + 0.5 * params.fat_mm + 2.0,
+            clavicle: Vec::new(),
+            ribs: [Vec::new(), Vec::new(), Vec::new()],
+            vein: Tube::default(),
+            artery: Tube::default(),
+            // Nowhere until placed: nothing is lung before the lung is built.
+            lung_centre: DVec3::splat(1e6),
+            insertion: DVec3::ZERO,
+            vein_target: DVec3::ZERO,
+            reach: [Reach::ALL; 6],
         }
     }
-    body.artery = Tube { knots: artery };
-    let tube_reach = |t: &Tube| {
-        let r = t.knots.iter().map(|k| k.1).fold(0.0, f64::max);
-        Reach::of(t.knots.iter().map(|k| k.0), r + 0.5)
-    };
-    let rib_reach = |rib: &[DVec3]| Reach::of(rib.iter().copied(), RIB_HALF_MM[1] + 0.5);
-    body.reach = [
-        Reach::of(body.clavicle.iter().copied(), clavicle_radius + 0.5),
-        rib_reach(&body.ribs[0]),
-        rib_reach(&body.ribs[1]),
-        rib_reach(&body.ribs[2]),
-        tube_reach(&body.vein),
-        tube_reach(&body.artery),
-    ];
-    let clear = body.artery.knots.iter().all(|(c, r)| {
-        crate::phantom::polyline_distance_to(*c, &body.clavicle) - clavicle_radius - r >= 1.0
-            && -body.lung_inside_mm(*c) >= r + 1.5
-    });
-    clear.then_some(body)
+
+    /// The clavicle's axis, medial to lateral: its centre behind the skin's ridge by the
+    /// cover and the radius.
+    fn clavicle_axis(&self) -> Vec<DVec3> {
+        (0..=16)
+            .map(|n| {
+                let u = CLAVICLE_MEDIAL_X_MM + self.clavicle_length * f64::from(n) / 16.0;
+                let z = self.clavicle_z(u);
+                let top = self.skin_base(-u, z) - self.ridge(u);
+                DVec3::new(-u, top + self.clavicle_cover + self.clavicle_radius, z)
+            })
+            .collect()
+    }
+
+    /// The vein's knots: the subclavian under the clavicle's medial and middle thirds, the
+    /// vein's wall `vein_depth_mm` below the skin, its top `subclavius_mm` below the
+    /// clavicle's lower surface; the axillary vein laterally, descending; the brachiocephalic
+    /// vein medially (short and vertical on the right, oblique across the midline on the
+    /// left).
+    fn vein_knots(&self, params: &PatientParams, side: Side) -> Vec<(DVec3, f64)> {
+        let r_v = params.vein_diameter_mm / 2.0;
+        let r_ax = params.axillary_diameter_mm / 2.0;
+        let vein_at = |x: f64, depth: f64, r: f64, dz: f64| {
+            let u = x.abs();
+            let z = self.clavicle_z(u) - self.clavicle_radius - params.subclavius_mm - r + dz;
+            let s = self.under(x, z, 0.0);
+            (s + self.inward_normal(s) * (depth + r), r)
+        };
+        let d = params.vein_depth_mm;
+        let mut vein = match side {
+            Side::Right => vec![
+                vein_at(-12.0, d, r_v, -60.0),
+                vein_at(-16.0, d, r_v, -30.0),
+                vein_at(-24.0, d, r_v, -6.0),
+            ],
+            Side::Left => vec![
+                vein_at(15.0, d, r_v, -28.0),
+                vein_at(-4.0, d, r_v, -14.0),
+                vein_at(-24.0, d, r_v, -4.0),
+            ],
+        };
+        for x in [-35.0, -50.0, -65.0, -80.0, -95.0] {
+            vein.push(vein_at(x, d, r_v, 0.0));
+        }
+        let lateral = -(CLAVICLE_MEDIAL_X_MM + self.clavicle_length);
+        vein.push(vein_at(-110.0, d + 1.0, r_ax, -6.0));
+        vein.push(vein_at(lateral.max(-180.0), d + 1.0, r_ax, -30.0));
+        vein
+    }
+
+    /// Whether every knot of `tube` keeps `gap` mm from the clavicle's surface.
+    fn clear_of_clavicle(&self, tube: &Tube, gap: f64) -> bool {
+        tube.knots.iter().all(|(c, r)| {
+            crate::phantom::polyline_distance_to(*c, &self.clavicle) - self.clavicle_radius - r
+                >= gap
+        })
+    }
+
+    /// The axes of ribs 1–3. Rib 1: under the subclavian vein (it lies on the rib's upper
+    /// surface), from the manubrium to the rib's lateral border, then back towards T1. Ribs
+    /// 2 and 3: on the chest wall, their anterior ends 50 and 80 mm below the notch, rising
+    /// laterally (chosen).
+    fn rib_axes(&self) -> Option<[Vec<DVec3>; 3]> {
+        let knots = &self.vein.knots;
+        let (c, r) = *knots.get(3)?;
+        let mut rib1 = vec![DVec3::new(-26.0, c.y - 6.0, c.z - r - RIB_HALF_MM[0] - 8.0)];
+        for &(c, r) in knots.get(3..8)? {
+            rib1.push(c + DVec3::new(0.0, 4.0, -(r + RIB_HALF_MM[0] + 0.8)));
+        }
+        let last = *rib1.last()?;
+        rib1.push(last + DVec3::new(-14.0, 18.0, 2.0));
+        rib1.push(last + DVec3::new(-10.0, 40.0, 10.0));
+        rib1.push(last + DVec3::new(10.0, 60.0, 18.0));
+        let wall_rib = |z0: f64| -> Vec<DVec3> {
+            (0..=10)
+                .map(|n| {
+                    let x = -25.0 - 12.0 * f64::from(n);
+                    let z = z0 + 0.25 * (-25.0 - x).abs();
+                    self.under(x, z, self.wall_depth(x) + RIB_HALF_MM[0])
+                })
+                .collect()
+        };
+        Some([rib1, wall_rib(-50.0), wall_rib(-80.0)])
+    }
+
+    /// The artery's knots: posterior and superior to the vein, the anterior scalene between
+    /// their walls; its origin kept medial of the lung, and raised over the pleural dome
+    /// where it would come within 2 mm of the lung (the lung is placed).
+    fn artery_knots(&self, params: &PatientParams, side: Side) -> Option<Vec<(DVec3, f64)>> {
+        let r_a = params.artery_diameter_mm / 2.0;
+        let up = 65f64.to_radians();
+        let offset = DVec3::new(0.0, up.cos(), up.sin());
+        // Laterally the axillary artery stays higher while the vein descends into the axilla
+        // (Gray's Anatomy): the lateral knots rise 8 and 20 mm over the vein's offset (chosen).
+        let rise = [0.0, 0.0, 0.0, 0.0, 0.0, 8.0, 20.0];
+        let mut artery: Vec<(DVec3, f64)> = self
+            .vein
+            .knots
+            .get(3..)?
+            .iter()
+            .zip(rise)
+            .map(|(&(c, r), up)| {
+                (
+                    c + offset * (r + params.artery_vein_gap_mm + r_a) + DVec3::Z * up,
+                    r_a,
+                )
+            })
+            .collect();
+        let first = artery.first()?.0;
+        let origin = match side {
+            Side::Right => vec![
+                (first + DVec3::new(14.0, 18.0, -45.0), r_a + 1.0),
+                (first + DVec3::new(8.0, 10.0, -18.0), r_a),
+            ],
+            Side::Left => vec![
+                (first + DVec3::new(8.0, 35.0, -60.0), r_a + 1.0),
+                (first + DVec3::new(4.0, 20.0, -25.0), r_a),
+            ],
+        };
+        artery.splice(0..0, origin);
+        // The origin stays medial of the lung (in the mediastinum): moved towards the midline
+        // where it would come within 2 mm of it; further out the artery arches over the
+        // pleural dome (Gray's Anatomy): moved out from the lung's axis.
+        for (i, knot) in artery.iter_mut().enumerate() {
+            let c = self.lung_centre;
+            let out = (knot.0 - DVec3::new(c.x, c.y, knot.0.z.min(c.z))).normalize_or(DVec3::Z);
+            let step = if i < 2 { DVec3::X } else { out };
+            let mut moved = 0.0;
+            while -self.lung_inside_mm(knot.0) < knot.1 + 2.0 && moved < 40.0 {
+                knot.0 += step;
+                moved += 1.0;
+            }
+        }
+        Some(artery)
+    }
+
+    /// The boxes the clavicle, the ribs, the vein and the artery lie in (their radii and
+    /// 0.5 mm beyond).
+    fn reaches(&self) -> [Reach; 6] {
+        let tube_reach = |t: &Tube| {
+            let r = t.knots.iter().map(|k| k.1).fold(0.0, f64::max);
+            Reach::of(t.knots.iter().map(|k| k.0), r + 0.5)
+        };
+        let rib_reach = |rib: &[DVec3]| Reach::of(rib.iter().copied(), RIB_HALF_MM[1] + 0.5);
+        [
+            Reach::of(self.clavicle.iter().copied(), self.clavicle_radius + 0.5),
+            rib_reach(&self.ribs[0]),
+            rib_reach(&self.ribs[1]),
+            rib_reach(&self.ribs[2]),
+            tube_reach(&self.vein),
+            tube_reach(&self.artery),
+        ]
+    }
 }
 
 /// Walks from `from` along `direction` in 0.5 mm steps (up to 150 mm) and returns the unit
@@ -1183,7 +1229,7 @@ impl Patient {
             .map(|n| {
                 let data = all.data().iter().map(|v| v[n]).collect();
                 Volume::new(all.dims(), all.spacing_mm(), all.origin_mm(), data)
-                    .map_err(|e| AnatomyError::BadOption(e.to_string()))
+                    .map_err(AnatomyError::from)
             })
             .collect()
     }
@@ -1226,8 +1272,7 @@ impl Patient {
                     }
                 }
             });
-        Volume::new(dims, [voxel_mm; 3], origin, data)
-            .map_err(|e| AnatomyError::BadOption(e.to_string()))
+        Volume::new(dims, [voxel_mm; 3], origin, data).map_err(AnatomyError::from)
     }
 
     /// A name for people: `patient-SEED-SIDE` (and the BMI when it was given).

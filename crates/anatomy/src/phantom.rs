@@ -577,9 +577,8 @@ pub fn thorax_phantom(options: &PhantomOptions) -> Result<Phantom, AnatomyError>
             }
         });
     let spacing = [voxel; 3];
-    let geometry_error = |e: clem_geom::VolumeError| AnatomyError::BadOption(e.to_string());
-    let ct = Volume::new(dims, spacing, origin, ct).map_err(geometry_error)?;
-    let labels = Volume::new(dims, spacing, origin, labels).map_err(geometry_error)?;
+    let ct = Volume::new(dims, spacing, origin, ct)?;
+    let labels = Volume::new(dims, spacing, origin, labels)?;
     Ok(Phantom {
         ct,
         labels,

@@ -94,60 +94,24 @@ pub fn scene_from_ct(
     options: &SceneOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<(Scene, SceneReport), AnatomyError> {
-    let mut report = SceneReport::default();
-    let mut scene = Scene {
-        name: name.to_owned(),
-        landmarks: options.landmarks.clone(),
-        ..Scene::default()
+    let mut built = Built {
+        scene: Scene {
+            name: name.to_owned(),
+            landmarks: options.landmarks.clone(),
+            ..Scene::default()
+        },
+        report: SceneReport::default(),
     };
     progress("body mask");
-    let mut body = body_mask(ct, options.skin_hu);
-    let min_spacing = ct.spacing_mm().into_iter().fold(f64::INFINITY, f64::min);
-    let radius = (options.opening_mm / min_spacing).round() as usize;
-    if radius > 0 {
-        progress("detaching the table");
-        body = open_largest(&body, radius);
-    }
+    let body = ct_body(ct, options, progress);
     progress("skin surface");
-    scene.tissues.push(Tissue::new(
+    built.scene.tissues.push(Tissue::new(
         "skin",
         TissueRole::Skin,
         mask_surface(&body, &options.surface)?,
     ));
-
-    let mut structures = Vec::new();
-    for map in labels {
-        for (value, label_name) in label_values(map) {
-            let role = map
-                .role
-                .or_else(|| TissueRole::from_structure_name(&label_name))
-                .ok_or_else(|| {
-                    AnatomyError::BadOption(format!(
-                        "cannot tell the role of '{label_name}' from its name: give it as FILE:ROLE \
-                         (skin, fat, muscle, bone, vein, artery, lung)"
-                    ))
-                })?;
-            let mut mask = map.values.filled_like(false);
-            for (m, &v) in mask.data_mut().iter_mut().zip(map.values.data()) {
-                *m = (f64::from(v) - value).abs() < 0.5;
-            }
-            structures.push((label_name, role, mask));
-        }
-    }
-
+    let structures = label_structures(labels)?;
     progress("bone (hysteresis threshold)");
-    let vessels_on_ct = {
-        let mut all = body.filled_like(false);
-        for (_, role, mask) in &structures {
-            if matches!(role, TissueRole::Vein | TissueRole::Artery) {
-                let on_ct = resample_nearest(mask, &all);
-                for (a, &m) in all.data_mut().iter_mut().zip(on_ct.data()) {
-                    *a = *a || m;
-                }
-            }
-        }
-        all
-    };
     let min_voxels = voxels_in(&body, options.min_component_mm3);
     let (bone, bones) = bone_mask(
         ct,
@@ -155,75 +119,181 @@ pub fn scene_from_ct(
         options.bone_hu,
         options.bone_seed_hu,
         min_voxels,
-        Some(&vessels_on_ct),
+        Some(&vessels_on(&body, &structures)),
     );
-    report.bone_components = bones;
-    if bones > 0 {
-        scene.tissues.push(Tissue::new(
-            "bone",
-            TissueRole::Bone,
-            mask_surface(&bone, &options.surface)?,
-        ));
-        if scene.landmark(landmark::CLAVICLE_POINT).is_none() {
-            match scene.landmark(landmark::INSERTION_SITE) {
-                Some(insertion) => match clavicle_point_from_bone(&bone, &body, insertion) {
-                    Some(p) => scene.set_landmark(landmark::CLAVICLE_POINT, p),
-                    None => report.notes.push(format!(
-                        "clavicle_point: no clavicle-like bone within {CLAVICLE_SEARCH_MM} mm \
-                         above the insertion site (give it with --landmark)"
-                    )),
-                },
-                None => report.notes.push(
-                    "clavicle_point: found from the bone only with an insertion_site \
-                     (give either with --landmark)"
-                        .to_owned(),
-                ),
-            }
-        }
-    } else {
-        report.notes.push(format!(
-            "no bone: no component at or above {} HU with cortex at {} HU",
-            options.bone_hu, options.bone_seed_hu
-        ));
-    }
-
+    built.add_bone(&bone, bones, &body, options)?;
     progress("lung (air inside the body)");
     let (lung, lungs) = lung_mask(ct, &body, options.lung_hu, min_voxels);
-    report.lung_components = lungs;
-    if lungs > 0 {
-        scene.tissues.push(Tissue::new(
-            "lung",
-            TissueRole::Lung,
-            mask_surface(&lung, &options.surface)?,
-        ));
-        if scene.landmark(landmark::PLEURA_TARGET).is_none()
-            && let Some(apex) = extreme_point(&lung, DVec3::Z)
-        {
-            scene.set_landmark(landmark::PLEURA_TARGET, apex);
+    built.add_lung(&lung, lungs, options)?;
+    for structure in &structures {
+        progress(&format!("{} ({})", structure.name, structure.role.name()));
+        built.add_structure(structure, &options.surface)?;
+    }
+    Ok((built.scene, built.report))
+}
+
+/// The body of a CT as [`SceneOptions`] define it: above [`SceneOptions::skin_hu`], opened
+/// by [`SceneOptions::opening_mm`] to detach the table (`progress` hears when it is).
+pub(crate) fn ct_body(
+    ct: &Volume<f32>,
+    options: &SceneOptions,
+    progress: &mut dyn FnMut(&str),
+) -> Volume<bool> {
+    let body = body_mask(ct, options.skin_hu);
+    let min_spacing = ct.spacing_mm().into_iter().fold(f64::INFINITY, f64::min);
+    let radius = (options.opening_mm / min_spacing).round() as usize;
+    if radius == 0 {
+        return body;
+    }
+    progress("detaching the table");
+    open_largest(&body, radius)
+}
+
+/// One structure of the caller's label maps: its name, role and mask (on its map's grid).
+struct Structure {
+    name: String,
+    role: TissueRole,
+    mask: Volume<bool>,
+}
+
+/// The structures of `labels`, one per distinct value of each map; refuses a structure whose
+/// role is neither given nor told by its name.
+fn label_structures(labels: &[LabelMap]) -> Result<Vec<Structure>, AnatomyError> {
+    let mut structures = Vec::new();
+    for map in labels {
+        for (value, name) in label_values(map) {
+            let role = map
+                .role
+                .or_else(|| TissueRole::from_structure_name(&name))
+                .ok_or_else(|| {
+                    AnatomyError::BadOption(format!(
+                        "cannot tell the role of '{name}' from its name: give it as FILE:ROLE \
+                         (skin, fat, muscle, bone, vein, artery, lung)"
+                    ))
+                })?;
+            let mut mask = map.values.filled_like(false);
+            for (m, &v) in mask.data_mut().iter_mut().zip(map.values.data()) {
+                *m = (f64::from(v) - value).abs() < 0.5;
+            }
+            structures.push(Structure { name, role, mask });
         }
-    } else {
-        report.notes.push(format!(
-            "no lung: no air below {} HU inside the body",
-            options.lung_hu
+    }
+    Ok(structures)
+}
+
+/// The vein and artery structures resampled onto the grid of `body`: what the bone mask
+/// leaves out.
+fn vessels_on(body: &Volume<bool>, structures: &[Structure]) -> Volume<bool> {
+    let mut all = body.filled_like(false);
+    for s in structures {
+        if matches!(s.role, TissueRole::Vein | TissueRole::Artery) {
+            let on_ct = resample_nearest(&s.mask, &all);
+            for (a, &m) in all.data_mut().iter_mut().zip(on_ct.data()) {
+                *a = *a || m;
+            }
+        }
+    }
+    all
+}
+
+/// The scene being built from a CT and what the report says of it.
+struct Built {
+    scene: Scene,
+    report: SceneReport,
+}
+
+impl Built {
+    /// The bone tissue (when `components` > 0), and the clavicle point over it near the
+    /// insertion site where the caller gave none; a note for what is missing.
+    fn add_bone(
+        &mut self,
+        bone: &Volume<bool>,
+        components: usize,
+        body: &Volume<bool>,
+        options: &SceneOptions,
+    ) -> Result<(), AnatomyError> {
+        self.report.bone_components = components;
+        if components == 0 {
+            self.report.notes.push(format!(
+                "no bone: no component at or above {} HU with cortex at {} HU",
+                options.bone_hu, options.bone_seed_hu
+            ));
+            return Ok(());
+        }
+        self.scene.tissues.push(Tissue::new(
+            "bone",
+            TissueRole::Bone,
+            mask_surface(bone, &options.surface)?,
         ));
+        if self.scene.landmark(landmark::CLAVICLE_POINT).is_some() {
+            return Ok(());
+        }
+        match self.scene.landmark(landmark::INSERTION_SITE) {
+            Some(insertion) => match clavicle_point_from_bone(bone, body, insertion) {
+                Some(p) => self.scene.set_landmark(landmark::CLAVICLE_POINT, p),
+                None => self.report.notes.push(format!(
+                    "clavicle_point: no clavicle-like bone within {CLAVICLE_SEARCH_MM} mm \
+                     above the insertion site (give it with --landmark)"
+                )),
+            },
+            None => self.report.notes.push(
+                "clavicle_point: found from the bone only with an insertion_site \
+                 (give either with --landmark)"
+                    .to_owned(),
+            ),
+        }
+        Ok(())
     }
 
-    for (label_name, role, mask) in &structures {
-        progress(&format!("{label_name} ({})", role.name()));
-        let mesh = match mask_surface(mask, &options.surface) {
+    /// The lung tissue (when `components` > 0), and the pleura target at its apex where the
+    /// caller gave none; a note when there is no lung.
+    fn add_lung(
+        &mut self,
+        lung: &Volume<bool>,
+        components: usize,
+        options: &SceneOptions,
+    ) -> Result<(), AnatomyError> {
+        self.report.lung_components = components;
+        if components == 0 {
+            self.report.notes.push(format!(
+                "no lung: no air below {} HU inside the body",
+                options.lung_hu
+            ));
+            return Ok(());
+        }
+        self.scene.tissues.push(Tissue::new(
+            "lung",
+            TissueRole::Lung,
+            mask_surface(lung, &options.surface)?,
+        ));
+        if self.scene.landmark(landmark::PLEURA_TARGET).is_none()
+            && let Some(apex) = extreme_point(lung, DVec3::Z)
+        {
+            self.scene.set_landmark(landmark::PLEURA_TARGET, apex);
+        }
+        Ok(())
+    }
+
+    /// A label structure's tissue, and the vein or artery target at its deepest point where
+    /// the caller gave none; an empty or too thin mask is left out with a note.
+    fn add_structure(
+        &mut self,
+        structure: &Structure,
+        surface: &SurfaceOptions,
+    ) -> Result<(), AnatomyError> {
+        let Structure { name, role, mask } = structure;
+        let mesh = match mask_surface(mask, surface) {
             Ok(mesh) => mesh,
             Err(AnatomyError::BadOption(_)) if !mask.data().iter().any(|&b| b) => {
-                report
-                    .notes
-                    .push(format!("{label_name}: the mask is empty"));
-                continue;
+                self.report.notes.push(format!("{name}: the mask is empty"));
+                return Ok(());
             }
             Err(AnatomyError::LevelOutsideData { .. }) => {
                 // Smoothing the mask left no voxel at half: a shell a voxel thin.
-                report.notes.push(format!(
-                    "{label_name}: too thin to mesh at this voxel size (left out)"
+                self.report.notes.push(format!(
+                    "{name}: too thin to mesh at this voxel size (left out)"
                 ));
-                continue;
+                return Ok(());
             }
             Err(e) => return Err(e),
         };
@@ -233,16 +303,16 @@ pub fn scene_from_ct(
             _ => None,
         };
         if let Some(target) = target
-            && scene.landmark(target).is_none()
+            && self.scene.landmark(target).is_none()
             && let Some(p) = deepest_point(mask)
         {
-            scene.set_landmark(target, p);
+            self.scene.set_landmark(target, p);
         }
-        scene
+        self.scene
             .tissues
-            .push(Tissue::new(label_name.clone(), *role, mesh));
+            .push(Tissue::new(name.clone(), *role, mesh));
+        Ok(())
     }
-    Ok((scene, report))
 }
 
 /// How far from the insertion site the clavicle is looked for, mm (the infraclavicular

@@ -277,8 +277,7 @@ pub fn mask_surface(
         origin,
         mask.direction(),
         levels,
-    )
-    .map_err(|e| AnatomyError::BadOption(e.to_string()))?;
+    )?;
     let mut mesh = marching_cubes(&padded, 0.5)?;
     if options.smooth_iterations > 0 {
         mesh = taubin_smooth(&mesh, options.smooth_iterations, TAUBIN_LAMBDA, TAUBIN_MU)?;

@@ -1,7 +1,8 @@
 //! The CT-to-scene figures, each beside its baseline in the same run; `clem bench` runs these
 //! and prints what they return.
 
-use crate::{PatientOptions, generate_patient, marching_cubes};
+use crate::marching_cubes;
+use crate::patient::{PatientOptions, generate_patient};
 use clem_geom::Volume;
 use clem_geom::timing::{BenchResult, BenchSize, median, median_time, ms};
 use serde::Serialize;

@@ -5,12 +5,12 @@
 //!   world coordinates (patient LPS, mm); [`taubin_smooth`] (smoothing without shrinkage) and
 //!   [`decimate()`] (meshopt) to a target size.
 //! - Tissues: [`body_mask`] (whose surface is the skin), [`components()`], and the masks of
-//!   [`segment`]: bone by hysteresis, lung as air inside the body, the opening that detaches
+//!   segmentation: bone by hysteresis, lung as air inside the body, the opening that detaches
 //!   the scanner table, and [`mask_surface`].
 //! - [`scene_from_ct`] (a CT and optional label masks to a scene) and [`phantom_scene`];
-//!   [`thorax_phantom`], the built-in synthetic CT with its label map and landmarks, and
-//!   [`builtin_scene`], its scene; [`generate_patient`], a different chest per seed from
-//!   published anatomy ([`patient`]), and [`patient_scene`], its scene.
+//!   [`phantom::thorax_phantom`], the built-in synthetic CT with its label map and landmarks, and
+//!   [`builtin_scene`], its scene; [`patient::generate_patient`], a different chest per
+//!   seed from published anatomy, and [`patient_scene`], its scene.
 //!
 //! The scenes it builds are `clem-scene`'s [`Scene`](clem_scene::Scene); this crate reads and
 //! writes no files (scene folders are `clem-io`'s, the built-in scene's cache the front end's).
@@ -54,7 +54,7 @@
 //! standard deviations.
 //!
 //! ```
-//! use clem_anatomy::{PatientOptions, generate_patient};
+//! use clem_anatomy::patient::{PatientOptions, generate_patient};
 //!
 //! let options = PatientOptions { seed: 7, ..PatientOptions::default() };
 //! let patient = generate_patient(&options)?;
@@ -76,7 +76,7 @@ pub mod patient;
 pub mod phantom;
 mod rng;
 mod scene_build;
-pub mod segment;
+mod segment;
 mod smooth;
 
 pub use builtin::{
@@ -86,8 +86,6 @@ pub use components::{body_mask, components};
 pub use decimate::{DECIMATE_MAX_RELATIVE_ERROR, decimate, decimate_within};
 pub use error::AnatomyError;
 pub use marching_cubes::marching_cubes;
-pub use patient::{Measurements, Patient, PatientOptions, PatientParams, Side, generate_patient};
-pub use phantom::{Phantom, PhantomOptions, thorax_phantom};
 pub use scene_build::{
     CLAVICLE_SEARCH_MM, LabelMap, SceneOptions, SceneReport, clavicle_point_from_bone,
     patient_scene, phantom_scene, scene_from_ct,

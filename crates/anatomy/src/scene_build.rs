@@ -473,11 +473,11 @@ pub fn phantom_scene(phantom: &Phantom, surface: &SurfaceOptions) -> Result<Scen
 }
 
 /// A generated patient's scene on a grid of `voxel_mm`: the skin from its body distance and
-/// every tissue under it from its region's distance ([`crate::Patient::region_volumes`]), so no
+/// every tissue under it from its region's distance ([`crate::patient::Patient::region_volumes`]), so no
 /// surface has voxel terraces, with the patient's landmarks. The ribs (all labelled as bone
 /// with the first rib's label) are one tissue, `ribs`.
 pub fn patient_scene(
-    patient: &crate::Patient,
+    patient: &crate::patient::Patient,
     voxel_mm: f64,
     surface: &SurfaceOptions,
 ) -> Result<Scene, AnatomyError> {

@@ -1,6 +1,3 @@
-//! Voxel masks for tissues: thresholds, hysteresis for bone, air inside the body for lung,
-//! morphological opening for the body, and the surface of a mask as a smooth, decimated mesh.
-
 use crate::{AnatomyError, components, decimate, marching_cubes, taubin_smooth};
 use crate::{TAUBIN_LAMBDA, TAUBIN_MU};
 use clem_geom::{DVec3, TriMesh, Volume};
@@ -253,6 +250,9 @@ pub fn resample_nearest(mask: &Volume<bool>, like: &Volume<bool>) -> Volume<bool
 /// the volume's edge still gives a closed surface), blurred with a small binomial kernel (so
 /// that the 0.5 level crosses between voxels and the surface has no voxel terraces), marched
 /// at 0.5, Taubin-smoothed and decimated as `options` say. World coordinates, outward normals.
+///
+/// Voxel masks for tissues: thresholds, hysteresis for bone, air inside the body for lung,
+/// morphological opening for the body, and the surface of a mask as a smooth, decimated mesh.
 pub fn mask_surface(
     mask: &Volume<bool>,
     options: &SurfaceOptions,

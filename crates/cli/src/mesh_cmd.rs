@@ -7,9 +7,10 @@ use crate::sanity;
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Args, ValueEnum};
 use clem_anatomy::ct_vessels::{CtVessels, ct_vessels};
+use clem_anatomy::patient::Side;
 use clem_anatomy::{
-    LabelMap, SceneOptions, Side, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, body_mask,
-    marching_cubes, scene_from_ct, taubin_smooth,
+    LabelMap, SceneOptions, SurfaceOptions, TAUBIN_LAMBDA, TAUBIN_MU, body_mask, marching_cubes,
+    scene_from_ct, taubin_smooth,
 };
 use clem_geom::Volume;
 use clem_io::write_scene;

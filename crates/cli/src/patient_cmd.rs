@@ -4,10 +4,8 @@
 
 use anyhow::{Context, Result};
 use clap::Args;
-use clem_anatomy::{
-    BUILTIN_SURFACE, PATIENT_VOXEL_MM, Patient, PatientOptions, Side, generate_patient,
-    patient_scene,
-};
+use clem_anatomy::patient::{Patient, PatientOptions, Side, generate_patient};
+use clem_anatomy::{BUILTIN_SURFACE, PATIENT_VOXEL_MM, patient_scene};
 use clem_app::scene_cache::{default_cache_root, patient_scene_cached, patient_scene_dir};
 use clem_io::write_scene;
 use std::path::{Path, PathBuf};

@@ -3,7 +3,8 @@
 use anyhow::{Context, Result};
 use clap::{ArgGroup, Args};
 use clem_anatomy::phantom::LABEL_NAMES;
-use clem_anatomy::{BUILTIN_SURFACE, PhantomOptions, phantom_scene, thorax_phantom};
+use clem_anatomy::phantom::{PhantomOptions, thorax_phantom};
+use clem_anatomy::{BUILTIN_SURFACE, phantom_scene};
 use clem_io::write_scene;
 use clem_io::{write_nifti_f32, write_nifti_u8};
 use std::path::PathBuf;

@@ -5,8 +5,9 @@
 
 use crate::common;
 
+use clem_anatomy::SceneOptions;
 use clem_anatomy::ct_vessels::{CLEARANCE_MM, ct_vessels};
-use clem_anatomy::{SceneOptions, Side};
+use clem_anatomy::patient::Side;
 use clem_scene::landmark;
 
 #[test]

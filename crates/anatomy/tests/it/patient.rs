@@ -4,8 +4,8 @@
 //! line within the score's angle rules.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+use clem_anatomy::patient::{Patient, PatientOptions, Side, generate_patient};
 use clem_anatomy::phantom::{LABEL_AIR, LABEL_ARTERY, LABEL_LUNG, LABEL_SKIN, LABEL_VEIN};
-use clem_anatomy::{Patient, PatientOptions, Side, generate_patient};
 use clem_geom::DVec3;
 use clem_scene::landmark;
 use rayon::prelude::*;

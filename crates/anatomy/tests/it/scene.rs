@@ -6,10 +6,8 @@
 use crate::common;
 
 use clem_anatomy::phantom::LABEL_ARTERY;
-use clem_anatomy::{
-    BUILTIN_SURFACE, LabelMap, PhantomOptions, SceneOptions, phantom_scene, scene_from_ct,
-    thorax_phantom,
-};
+use clem_anatomy::phantom::{PhantomOptions, thorax_phantom};
+use clem_anatomy::{BUILTIN_SURFACE, LabelMap, SceneOptions, phantom_scene, scene_from_ct};
 use clem_geom::{DVec3, RayCaster, Volume};
 use clem_scene::{TissueRole, landmark};
 use clem_testdata::shared;

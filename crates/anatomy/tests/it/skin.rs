@@ -3,8 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use clem_anatomy::phantom::{LABEL_AIR, LABEL_LUNG};
-use clem_anatomy::{PhantomOptions, body_mask, marching_cubes, taubin_smooth, thorax_phantom};
+use clem_anatomy::phantom::{PhantomOptions, thorax_phantom};
 use clem_anatomy::{TAUBIN_LAMBDA, TAUBIN_MU};
+use clem_anatomy::{body_mask, marching_cubes, taubin_smooth};
 use clem_geom::{TriMesh, Volume};
 use std::collections::HashMap;
 

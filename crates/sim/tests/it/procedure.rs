@@ -5,7 +5,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use crate::common::phantom;
-use clem_anatomy::{BUILTIN_SURFACE, PatientOptions, Side, generate_patient, patient_scene};
+use clem_anatomy::patient::{PatientOptions, Side, generate_patient};
+use clem_anatomy::{BUILTIN_SURFACE, patient_scene};
 use clem_geom::DVec3;
 use clem_haptics::{BUTTON_2, ToolState};
 use clem_scene::landmark;

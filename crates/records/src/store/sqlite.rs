@@ -154,9 +154,22 @@ fn connect(path: &Path, shown: &str) -> Result<Connection, RecordsError> {
     // WAL: readers never block the writer and a killed writer leaves every committed row;
     // FULL: each procedure's commit is synced to disk (survives a power cut, not only a
     // crash). Setting WAL needs a moment's exclusive lock: the busy timeout waits for it.
-    let mode: String = conn
-        .query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0))
-        .map_err(err)?;
+    // SQLite answers a journal-mode change with SQLITE_BUSY at once, without the busy
+    // handler, when it would have to upgrade a lock another connection also holds (deadlock
+    // avoidance): two processes creating the file together meet it (the CLI's two-process
+    // test did, one run in a few). The change is retried for the busy timeout.
+    let started = std::time::Instant::now();
+    let mode: String = loop {
+        match conn.query_row("PRAGMA journal_mode = WAL", [], |r| r.get(0)) {
+            Err(rusqlite::Error::SqliteFailure(f, _))
+                if f.code == rusqlite::ErrorCode::DatabaseBusy
+                    && started.elapsed() < BUSY_TIMEOUT =>
+            {
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            answer => break answer.map_err(err)?,
+        }
+    };
     if !mode.eq_ignore_ascii_case("wal") {
         return Err(RecordsError::Unusable {
             location: shown.to_owned(),

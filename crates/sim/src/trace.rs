@@ -520,11 +520,26 @@ mod tests {
         let back = TraceRow::parse_csv(text.trim_end()).unwrap();
         assert_eq!(back.events, r.events);
         assert_eq!(back.tissue, r.tissue);
+        assert_eq!(back.tool, r.tool);
+        // Every number in its own column, at the precision written.
+        assert!((back.time_s - 1.234).abs() < 1e-12);
         assert!((back.depth_mm - 12.3457).abs() < 1e-12);
+        assert_eq!((back.force_n, back.rendered_force_n), (0.5, -0.25));
         assert!(back.is_puncture());
         let empty = TraceRow::parse_csv("0.001000,,0.0000,0.00000,0.00000,,").unwrap();
         assert_eq!(empty.tool, None);
         assert!(!empty.is_puncture() && empty.events().next().is_none());
+        assert_eq!(
+            TraceRow::parse_csv("0.001,needle,0,0,0,"),
+            Err(TraceRowError::Columns(6))
+        );
+        assert_eq!(
+            TraceRow::parse_csv("0.001,needle,0,0,NaN,,"),
+            Err(TraceRowError::NotFinite {
+                column: "rendered_force_n",
+                text: "NaN".to_owned()
+            })
+        );
         for bad in [
             "0.001,needle,0,0,0,",
             "0.001,knife,0,0,0,,,",

@@ -327,14 +327,33 @@ fn draw(
     curves: &[FitCurve],
     ranges: &Ranges,
 ) -> Result<()> {
-    let root = BitMapBackend::new(file, SIZE).into_drawing_area();
     let fail = |e: &dyn std::fmt::Display| anyhow!(one_line(&format!("cannot draw {shown}: {e}")));
-    root.fill(&WHITE).map_err(|e| fail(&e))?;
-    let (upper, lower) = root.split_vertically(PROFILE_PANEL_PX);
-    draw_profiles(&upper, title, measured, curves, ranges).map_err(|e| fail(&e))?;
-    draw_residuals(&lower, curves, ranges).map_err(|e| fail(&e))?;
-    root.present()
+    let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| fail(&e))?;
+        let (upper, lower) = root.split_vertically(PROFILE_PANEL_PX);
+        draw_profiles(&upper, title, measured, curves, ranges).map_err(|e| fail(&e))?;
+        draw_residuals(&lower, curves, ranges).map_err(|e| fail(&e))?;
+        root.present().map_err(|e| fail(&e))?;
+    }
+    save_rgb_png(file, SIZE, pixels)
         .map_err(|e| anyhow!(one_line(&format!("cannot write {shown}: {e}"))))
+}
+
+/// Writes the RGB `pixels` plotters drew (`size` px, row by row) to `file` as a PNG. The
+/// encoder is the `image` crate the renderer already uses: plotters' own bitmap encoder would
+/// build a second, older `image` and `png` (about a minute of a clean 2-core build).
+pub(crate) fn save_rgb_png(file: &Path, size: (u32, u32), pixels: Vec<u8>) -> Result<()> {
+    let image = image::RgbImage::from_raw(size.0, size.1, pixels).ok_or_else(|| {
+        anyhow!(
+            "the plot's buffer does not hold {}×{} pixels",
+            size.0,
+            size.1
+        )
+    })?;
+    image.save_with_format(file, image::ImageFormat::Png)?;
+    Ok(())
 }
 
 /// The drawing errors of the bitmap backend.

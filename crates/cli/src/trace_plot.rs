@@ -159,112 +159,118 @@ fn draw(
     depth: (f64, f64),
     force: (f64, f64),
 ) -> std::result::Result<(), Box<dyn std::error::Error>> {
-    let root = BitMapBackend::new(file, SIZE).into_drawing_area();
-    root.fill(&WHITE)?;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, TITLE_PX))
-        .margin(20)
-        .x_label_area_size(70)
-        .y_label_area_size(100)
-        .build_cartesian_2d(depth.0..depth.1, force.0..force.1)?;
-    let (x_span, y_span) = (depth.1 - depth.0, force.1 - force.0);
-    chart
-        .configure_mesh()
-        .x_desc("depth past the rest skin surface along the tool (mm)")
-        .y_desc("force against the motion (N)")
-        .axis_desc_style((FONT, AXIS_DESC_PX))
-        .label_style((FONT, LABEL_PX))
-        .x_label_formatter(&|v| tick_label(*v, x_span))
-        .y_label_formatter(&|v| tick_label(*v, y_span))
-        .light_line_style(RGBColor(235, 235, 235))
-        .draw()?;
-    chart.draw_series(LineSeries::new(
-        [(depth.0, 0.0), (depth.1, 0.0)],
-        BLACK.mix(0.4).stroke_width(1),
-    ))?;
-    // The tissue names go under the legend, in the headroom above the curves.
-    let label_y = force.1 - 0.28 * y_span;
-    for (i, attempt) in split.attempts.iter().enumerate() {
-        let colour = curve_colour(i);
-        for &(d, tissue) in &attempt.boundaries {
-            chart.draw_series(DashedLineSeries::new(
-                [(d, force.0), (d, force.1)],
-                4,
-                6,
-                colour.mix(0.55).stroke_width(1),
-            ))?;
-            chart.draw_series(std::iter::once(Text::new(
-                tissue.name(),
-                (d + 0.004 * x_span, label_y - 0.04 * y_span * i as f64),
-                (FONT, LABEL_PX).into_font().color(&colour),
-            )))?;
+    let mut pixels = vec![0u8; SIZE.0 as usize * SIZE.1 as usize * 3];
+    {
+        let root = BitMapBackend::with_buffer(&mut pixels, SIZE).into_drawing_area();
+        root.fill(&WHITE)?;
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, (FONT, TITLE_PX))
+            .margin(20)
+            .x_label_area_size(70)
+            .y_label_area_size(100)
+            .build_cartesian_2d(depth.0..depth.1, force.0..force.1)?;
+        let (x_span, y_span) = (depth.1 - depth.0, force.1 - force.0);
+        chart
+            .configure_mesh()
+            .x_desc("depth past the rest skin surface along the tool (mm)")
+            .y_desc("force against the motion (N)")
+            .axis_desc_style((FONT, AXIS_DESC_PX))
+            .label_style((FONT, LABEL_PX))
+            .x_label_formatter(&|v| tick_label(*v, x_span))
+            .y_label_formatter(&|v| tick_label(*v, y_span))
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw()?;
+        chart.draw_series(LineSeries::new(
+            [(depth.0, 0.0), (depth.1, 0.0)],
+            BLACK.mix(0.4).stroke_width(1),
+        ))?;
+        // The tissue names go under the legend, in the headroom above the curves.
+        let label_y = force.1 - 0.28 * y_span;
+        for (i, attempt) in split.attempts.iter().enumerate() {
+            let colour = curve_colour(i);
+            for &(d, tissue) in &attempt.boundaries {
+                chart.draw_series(DashedLineSeries::new(
+                    [(d, force.0), (d, force.1)],
+                    4,
+                    6,
+                    colour.mix(0.55).stroke_width(1),
+                ))?;
+                chart.draw_series(std::iter::once(Text::new(
+                    tissue.name(),
+                    (d + 0.004 * x_span, label_y - 0.04 * y_span * i as f64),
+                    (FONT, LABEL_PX).into_font().color(&colour),
+                )))?;
+            }
         }
-    }
-    for (i, attempt) in split.attempts.iter().enumerate() {
-        let colour = curve_colour(i);
-        let n = i + 1;
-        // A thick line as one segment per tick: plotters joins a wide polyline with mitres
-        // that spike where the curve turns back within a pixel (at a pop).
-        chart
-            .draw_series(attempt.points.windows(2).map(|w| {
-                PathElement::new([(w[0].0, w[0].1), (w[1].0, w[1].1)], colour.stroke_width(4))
-            }))?
-            .label(format!("attempt {n}: rendered force"))
-            .legend(move |(x, y)| PathElement::new([(x, y), (x + 24, y)], colour.stroke_width(4)));
-        // Thin and dark over the rendered force: where they differ (the device's clamp, the
-        // mapping), the tissue's curve shows beside it.
-        chart
-            .draw_series(LineSeries::new(
-                attempt.points.iter().map(|p| (p.0, p.2)),
-                TISSUE_COLOUR.stroke_width(1),
-            ))?
-            .label(format!("attempt {n}: tissue force"))
-            .legend(|(x, y)| {
-                PathElement::new([(x, y), (x + 24, y)], TISSUE_COLOUR.stroke_width(1))
-            });
-    }
-    if !split.finger.is_empty() {
-        chart
-            .draw_series(
-                split
-                    .finger
+        for (i, attempt) in split.attempts.iter().enumerate() {
+            let colour = curve_colour(i);
+            let n = i + 1;
+            // A thick line as one segment per tick: plotters joins a wide polyline with mitres
+            // that spike where the curve turns back within a pixel (at a pop).
+            chart
+                .draw_series(attempt.points.windows(2).map(|w| {
+                    PathElement::new([(w[0].0, w[0].1), (w[1].0, w[1].1)], colour.stroke_width(4))
+                }))?
+                .label(format!("attempt {n}: rendered force"))
+                .legend(move |(x, y)| {
+                    PathElement::new([(x, y), (x + 24, y)], colour.stroke_width(4))
+                });
+            // Thin and dark over the rendered force: where they differ (the device's clamp, the
+            // mapping), the tissue's curve shows beside it.
+            chart
+                .draw_series(LineSeries::new(
+                    attempt.points.iter().map(|p| (p.0, p.2)),
+                    TISSUE_COLOUR.stroke_width(1),
+                ))?
+                .label(format!("attempt {n}: tissue force"))
+                .legend(|(x, y)| {
+                    PathElement::new([(x, y), (x + 24, y)], TISSUE_COLOUR.stroke_width(1))
+                });
+        }
+        if !split.finger.is_empty() {
+            chart
+                .draw_series(
+                    split
+                        .finger
+                        .iter()
+                        .map(|p| Circle::new((p.0, p.1), 1, FINGER_COLOUR.filled())),
+                )?
+                .label("finger: rendered force")
+                .legend(|(x, y)| Circle::new((x + 12, y), 3, FINGER_COLOUR.filled()));
+        }
+        let mut first_pop = true;
+        for (i, attempt) in split.attempts.iter().enumerate() {
+            let colour = curve_colour(i);
+            let markers = chart.draw_series(
+                attempt
+                    .pops
                     .iter()
-                    .map(|p| Circle::new((p.0, p.1), 1, FINGER_COLOUR.filled())),
-            )?
-            .label("finger: rendered force")
-            .legend(|(x, y)| Circle::new((x + 12, y), 3, FINGER_COLOUR.filled()));
-    }
-    let mut first_pop = true;
-    for (i, attempt) in split.attempts.iter().enumerate() {
-        let colour = curve_colour(i);
-        let markers = chart.draw_series(
-            attempt
-                .pops
-                .iter()
-                .map(|&(d, f, _)| TriangleMarker::new((d, f), 9, colour.filled())),
-        )?;
-        if first_pop && !attempt.pops.is_empty() {
-            first_pop = false;
-            markers
-                .label("pop (puncture:)")
-                .legend(|(x, y)| TriangleMarker::new((x + 12, y), 7, BLACK.filled()));
+                    .map(|&(d, f, _)| TriangleMarker::new((d, f), 9, colour.filled())),
+            )?;
+            if first_pop && !attempt.pops.is_empty() {
+                first_pop = false;
+                markers
+                    .label("pop (puncture:)")
+                    .legend(|(x, y)| TriangleMarker::new((x + 12, y), 7, BLACK.filled()));
+            }
+            chart.draw_series(attempt.pops.iter().map(|&(d, f, role)| {
+                Text::new(
+                    format!("puncture:{}", role.name()),
+                    (d + 0.006 * x_span, f + 0.025 * y_span),
+                    (FONT, LABEL_PX).into_font().color(&BLACK),
+                )
+            }))?;
         }
-        chart.draw_series(attempt.pops.iter().map(|&(d, f, role)| {
-            Text::new(
-                format!("puncture:{}", role.name()),
-                (d + 0.006 * x_span, f + 0.025 * y_span),
-                (FONT, LABEL_PX).into_font().color(&BLACK),
-            )
-        }))?;
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperLeft)
+            .label_font((FONT, LABEL_PX))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK.mix(0.5))
+            .draw()?;
+        root.present()?;
     }
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .label_font((FONT, LABEL_PX))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.5))
-        .draw()?;
-    root.present()?;
+    crate::plot::save_rgb_png(file, SIZE, pixels)?;
     Ok(())
 }
 

@@ -113,7 +113,8 @@
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 
-#[cfg(feature = "bench")]
+// The fitting tests draw their noise from the bench module, so it builds for tests too.
+#[cfg(any(test, feature = "bench"))]
 pub mod bench;
 mod deform;
 mod exp;

@@ -101,7 +101,6 @@ impl ProbeMaterial {
     /// The probe of aperture `width_mm` on the shipped skin: E/L0 and λ from the shipped finger
     /// set (see the module docs).
     pub fn shipped(width_mm: f64) -> Result<Self, UltrasoundError> {
-        use clem_model::Profile;
         let mechanics = clem_sim::SkinMechanics::shipped()?;
         let finger = &mechanics.finger;
         let clem_model::AnyProfile::Continuum(profile) = finger.profile else {
@@ -109,7 +108,6 @@ impl ProbeMaterial {
                 "the shipped finger set is not a continuum profile".to_owned(),
             ));
         };
-        let _ = profile.radius_mm();
         Ok(Self {
             foundation_n_per_mm3: finger.stiffness_n_per_mm / profile.effective_area_mm2(),
             lambda_mm: profile.lambda_mm(),
